@@ -1,0 +1,105 @@
+"""Random valid scenes from (task, seed, number of objects)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from world.errors import SceneError
+from world.spec import (
+    COLOURS,
+    TASKS,
+    ArenaSpec,
+    BinSpec,
+    HandSpec,
+    ObjectSpec,
+    PusherSpec,
+    SceneSpec,
+)
+
+MAX_OBJECTS = 10
+PIT_MARGIN_M = 0.12
+GAP_M = 0.05
+
+
+def generate_scene(task: str, seed: int, n_objects: int = 3) -> SceneSpec:
+    """A random layout: bins, items resting on the floor, the pusher parked clear of them
+    (for more than six items there is no room to park it: such scenes are for the hand)."""
+    if task not in TASKS:
+        raise SceneError(f"task={task!r} is unknown; choose one of {', '.join(TASKS)}")
+    if not 1 <= n_objects <= MAX_OBJECTS:
+        raise SceneError(f"n_objects={n_objects!r} is outside [1, {MAX_OBJECTS}]")
+    if seed < 0:
+        raise SceneError(f"seed={seed!r} must be a non-negative integer")
+    rng = np.random.default_rng(seed)
+    for _ in range(200):
+        spec = _try_layout(task, n_objects, rng)
+        if spec is not None:
+            return spec.validate()
+    raise SceneError(f"could not place {n_objects} objects for task {task!r} with seed {seed}")
+
+
+def _try_layout(task: str, n: int, rng: np.random.Generator) -> SceneSpec | None:
+    arena = ArenaSpec()
+    crowded = n > 6
+    n_bins = {
+        "clean": 1 if crowded else int(rng.integers(1, 3)),
+        "throw": 1,
+        "sort": 2 if crowded else min(3, max(2, n)),
+    }[task]
+    bin_colours = [str(c) for c in rng.choice(COLOURS, size=n_bins, replace=False)]
+    width = float(rng.uniform(0.30, 0.36))
+    lo, hi = arena.inner_left_m + 0.45, arena.inner_right_m - 0.45
+    xs = np.sort(rng.uniform(lo, hi, size=n_bins))
+    if n_bins > 1 and np.diff(xs).min() < 0.9:
+        return None
+    bins = tuple(
+        BinSpec(f"bin_{c}", c, round(float(x), 3), width, 0.6)
+        for c, x in zip(bin_colours, xs, strict=True)
+    )
+    size_lo, size_hi = (0.10, 0.13) if crowded else (0.12, 0.20 if n <= 4 else 0.15)
+    taken = [(b.left_m - PIT_MARGIN_M, b.right_m + PIT_MARGIN_M) for b in bins]
+    pusher = PusherSpec()
+    px = float(rng.uniform(arena.inner_left_m + 0.41, arena.inner_right_m - 0.41))
+    if not crowded:  # in crowded scenes the cart may start over items: a scene for the hand only
+        taken.append((px - pusher.width_m / 2 - GAP_M, px + pusher.width_m / 2 + GAP_M))
+    objects = []
+    for k in range(n):
+        shape = str(rng.choice(("ball", "block")))
+        colour = str(rng.choice(bin_colours if task == "sort" else COLOURS))
+        size = float(rng.uniform(size_lo, size_hi))
+        half = size / 2 * (1.0 if shape == "ball" else np.sqrt(2))
+        for _ in range(100):
+            x = float(
+                rng.uniform(arena.inner_left_m + half + 0.02, arena.inner_right_m - half - 0.02)
+            )
+            if all(x + half + GAP_M < a or x - half - GAP_M > b for a, b in taken):
+                break
+        else:
+            return None
+        taken.append((x - half, x + half))
+        objects.append(
+            ObjectSpec(
+                name=f"{shape}_{k}",
+                shape=shape,
+                colour=colour,
+                x_m=round(x, 4),
+                y_m=round(arena.floor_y_m + size / 2 + 0.0005, 4),
+                size_m=round(size, 4),
+                mass_kg=round(float(rng.uniform(0.2, 0.5)), 3),
+                friction=round(float(rng.uniform(0.5, 0.9)), 3),
+                elasticity=round(float(rng.uniform(0.55, 0.75)), 3),
+                angle_rad=round(float(rng.uniform(-np.pi, np.pi)), 4) if shape == "ball" else 0.0,
+            )
+        )
+    hand = HandSpec(
+        x_m=round(float(rng.uniform(0.4, arena.width_m - 0.4)), 3),
+        y_m=round(float(rng.uniform(1.7, 2.2)), 3),
+    )
+    return SceneSpec(
+        task=task,
+        bins=bins,
+        objects=tuple(objects),
+        arena=arena,
+        pusher=PusherSpec(x_m=round(px, 3)),
+        hand=hand,
+    )
