@@ -39,6 +39,7 @@ def hand_to(
         dist = math.hypot(dx, dy)
         if dist < POSITION_TOL_M and math.hypot(vx, vy) < a * dt:
             physics.set_hand_velocity(0.0, 0.0)
+            yield
             return
         speed = min(vmax, math.sqrt(2.0 * a * dist), dist / dt)
         wx, wy = dx / max(dist, 1e-12) * speed, dy / max(dist, 1e-12) * speed
