@@ -134,7 +134,11 @@ def test_another_seed_gives_another_scene_and_run():
     a, b = generate_scene("clean", 1, 3), generate_scene("clean", 2, 3)
     assert a != b
     noisy = a.with_camera(noise_sigma=8.0)
-    ra, rb = run_demonstration(noisy, 1), run_demonstration(noisy, 2)
+
+    def still(physics, rng):
+        yield
+
+    ra, rb = run_episode(noisy, None, still, 1), run_episode(noisy, None, still, 2)
     assert ra.frames[0].tobytes() != rb.frames[0].tobytes()
 
 
