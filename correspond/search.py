@@ -1,0 +1,130 @@
+"""A* over (internal state, observed index) pairs (thesis ch. 5, Fig. 5.2).
+
+From node (s, j) the successors are (s', j) and (s', j + 1) for every action's successor s', and
+(s, j + 1): the robot may act while the demonstration stays, act while it advances, or stay while
+it advances. A node costs D(s, j); a path costs the sum over its nodes, start included. The goal
+is any node at the last observed index. h = 0 unless a heuristic is given; `layer_min_heuristic`
+is an admissible, consistent one built from the same cost matrix.
+"""
+
+from __future__ import annotations
+
+import heapq
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+Heuristic = Callable[[int, int], float]
+STAY = -1
+
+
+@dataclass(frozen=True)
+class SearchResult:
+    """The cheapest state mapping found, and how the search got there.
+
+    `path` lists the (internal state, observed index) nodes from the start to the goal;
+    `actions[k]` is the action taken between path[k] and path[k + 1] (`STAY` when the robot
+    stayed while the demonstration advanced). `tree` holds every edge (parent, child) the search
+    settled, as ((s, j), (s', j')) pairs, for logging and for the learning update.
+    """
+
+    path: tuple[tuple[int, int], ...]
+    actions: tuple[int, ...]
+    cost: float
+    nodes_expanded: int
+    tree: tuple[tuple[tuple[int, int], tuple[int, int]], ...]
+
+    @property
+    def robot_actions(self) -> tuple[int, ...]:
+        """The actions the robot executes (stays dropped)."""
+        return tuple(a for a in self.actions if a != STAY)
+
+
+def layer_min_heuristic(cost: np.ndarray) -> Heuristic:
+    """h(s, j) = sum over later observed indices k > j of min_s D(s, k).
+
+    Every path to the goal visits each later index at least once and pays at least the cheapest
+    cost there, so h never overestimates; one step lowers it by at most its own cost, so it is
+    consistent and A* settles each node once."""
+    per_layer = cost.min(axis=0)
+    tail = np.concatenate([np.cumsum(per_layer[::-1])[::-1][1:], [0.0]])
+    tail_list = tail.tolist()
+    return lambda s, j: tail_list[j]
+
+
+def astar(
+    successors: np.ndarray,
+    cost: np.ndarray,
+    start: int,
+    heuristic: Heuristic | None = None,
+) -> SearchResult:
+    """Search from (start, 0) to any (s, J - 1).
+
+    successors: (S, A) int array, successors[s, a] = s' or -1 where action a does not apply.
+    cost: (S, J) array of D(s, j) >= 0.
+    """
+    n_states, n_obs = cost.shape
+    if successors.shape[0] != n_states:
+        raise ValueError(
+            f"successors has {successors.shape[0]} states but cost has {n_states}; "
+            "both must describe the same internal model"
+        )
+    if not 0 <= start < n_states:
+        raise ValueError(f"start={start} is outside [0, {n_states - 1}]")
+    if n_obs < 1:
+        raise ValueError("cost has no observed states; the demonstration must have at least one")
+    if not np.isfinite(cost).all() or (cost < 0).any():
+        raise ValueError("cost must be finite and >= 0 (D is a distance)")
+    h = heuristic or (lambda s, j: 0.0)
+    edges = [
+        [(int(a), int(t)) for a, t in enumerate(row) if t >= 0] for row in successors.tolist()
+    ]
+    d = cost.tolist()
+    best: dict[tuple[int, int], float] = {(start, 0): d[start][0]}
+    parent: dict[tuple[int, int], tuple[tuple[int, int], int]] = {}
+    settled: set[tuple[int, int]] = set()
+    tree = []
+    heap = [(d[start][0] + h(start, 0), d[start][0], start, 0)]
+    expanded = 0
+    goal = None
+    while heap:
+        _, g, s, j = heapq.heappop(heap)
+        node = (s, j)
+        if node in settled:
+            continue
+        settled.add(node)
+        expanded += 1
+        if node in parent:
+            tree.append((parent[node][0], node))
+        if j == n_obs - 1:
+            goal = node
+            break
+        moves = [(a, t, j) for a, t in edges[s]]
+        moves += [(a, t, j + 1) for a, t in edges[s]]
+        moves.append((STAY, s, j + 1))
+        for a, t, k in moves:
+            child = (t, k)
+            if child in settled:
+                continue
+            g2 = g + d[t][k]
+            if g2 < best.get(child, float("inf")):
+                best[child] = g2
+                parent[child] = (node, a)
+                heapq.heappush(heap, (g2 + h(t, k), g2, t, k))
+    if goal is None:
+        raise ValueError("no path reaches the last observed state")
+    path, actions = [goal], []
+    while path[-1] in parent:
+        prev, a = parent[path[-1]]
+        path.append(prev)
+        actions.append(a)
+    path.reverse()
+    actions.reverse()
+    return SearchResult(
+        path=tuple(path),
+        actions=tuple(actions),
+        cost=best[goal],
+        nodes_expanded=expanded,
+        tree=tuple(tree),
+    )

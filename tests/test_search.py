@@ -1,0 +1,79 @@
+"""A* over state pairs: optimal against scipy's Dijkstra on the expanded graph, valid mappings."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from correspond.search import STAY, astar, layer_min_heuristic
+
+
+def random_model(rng: np.random.Generator, n_states: int, n_actions: int, n_obs: int):
+    successors = rng.integers(0, n_states, size=(n_states, n_actions))
+    successors[rng.random(successors.shape) < 0.3] = -1
+    cost = rng.random((n_states, n_obs))
+    return successors, cost
+
+
+def reference_cost(successors: np.ndarray, cost: np.ndarray, start: int) -> float:
+    """Shortest node-weighted path on the explicit (s, j) graph, by scipy's Dijkstra."""
+    n_states, n_obs = cost.shape
+    rows, cols, weights = [], [], []
+    for s in range(n_states):
+        for j in range(n_obs):
+            children = {(t, j) for t in successors[s] if t >= 0}
+            if j + 1 < n_obs:
+                children |= {(t, j + 1) for t in successors[s] if t >= 0} | {(s, j + 1)}
+            for t, k in children:
+                rows.append(s * n_obs + j)
+                cols.append(t * n_obs + k)
+                weights.append(cost[t, k] + 1e-12)
+    graph = csr_matrix((weights, (rows, cols)), shape=(n_states * n_obs,) * 2)
+    dist = dijkstra(graph, indices=start * n_obs)
+    return float(dist[n_obs - 1 :: n_obs].min() + cost[start, 0])
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_astar_finds_the_optimal_mapping(seed):
+    rng = np.random.default_rng(seed)
+    successors, cost = random_model(rng, 30, 4, 6)
+    result = astar(successors, cost, start=0)
+    assert result.cost == pytest.approx(reference_cost(successors, cost, 0), abs=1e-6)
+    with_h = astar(successors, cost, start=0, heuristic=layer_min_heuristic(cost))
+    assert with_h.cost == pytest.approx(result.cost, abs=1e-9)
+    assert with_h.nodes_expanded <= result.nodes_expanded
+
+
+def test_mapping_obeys_the_thesis_constraints():
+    rng = np.random.default_rng(42)
+    successors, cost = random_model(rng, 50, 5, 8)
+    result = astar(successors, cost, start=3)
+    assert result.path[0] == (3, 0) and result.path[-1][1] == 7
+    assert result.cost == pytest.approx(sum(cost[s, j] for s, j in result.path))
+    for (s, j), (t, k), a in zip(result.path[:-1], result.path[1:], result.actions, strict=True):
+        assert k - j in (0, 1), "time never moves backwards and no observed state is skipped"
+        if a == STAY:
+            assert t == s and k == j + 1
+        else:
+            assert successors[s, a] == t
+    assert all(child in dict.fromkeys(c for _, c in result.tree) for child in result.path[1:])
+
+
+def test_cheap_route_is_preferred_over_staying():
+    successors = np.array([[1], [2], [2]])
+    cost = np.array([[0.0, 5.0, 5.0], [5.0, 0.0, 5.0], [5.0, 5.0, 0.0]])
+    result = astar(successors, cost, start=0)
+    assert result.path == ((0, 0), (1, 1), (2, 2))
+    assert result.robot_actions == (0, 0)
+
+
+def test_bad_inputs_are_rejected():
+    successors, cost = random_model(np.random.default_rng(0), 5, 2, 3)
+    with pytest.raises(ValueError, match="start=9"):
+        astar(successors, cost, start=9)
+    with pytest.raises(ValueError, match=">= 0"):
+        astar(successors, -cost, start=0)
+    with pytest.raises(ValueError, match="same internal model"):
+        astar(successors[:3], cost, start=0)
