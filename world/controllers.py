@@ -13,7 +13,7 @@ from collections.abc import Iterator
 from world.physics import Physics
 
 POSITION_TOL_M = 0.002
-PUSHER_BRAKE_MPS2 = 1.5
+PUSHER_BRAKE_MPS2 = 3.0
 PUSH_SPEED_MPS = 0.6
 PUSH_TIMEOUT_S = 8.0
 

@@ -117,7 +117,8 @@ class Physics:
         elif agent == "pusher":
             p = spec.pusher
             for o in spec.objects:
-                if abs(o.x_m - p.x_m) < p.width_m / 2 + o.bound_radius_m and (
+                above_floor = o.y_m > spec.arena.floor_y_m
+                if abs(o.x_m - p.x_m) < p.width_m / 2 + o.bound_radius_m and above_floor and (
                     o.y_m - o.bound_radius_m < spec.arena.floor_y_m + p.height_m
                 ):
                     raise SceneError(

@@ -1,0 +1,356 @@
+"""The pusher's internal model: an MDP it builds by trying its own controllers in the physics.
+
+States are discrete: the cart's floor location and, per item, a floor location or a bin
+(`n_locations + k` is bin k). Actions are the cart's primitives: drive to location l, and push
+the nearest item on the left or right by one or two location spacings. Breadth-first from the
+start state, every (state, action) is run in pymunk from a canonical placement of that state and
+the outcome is read back by snapping the physics to the grid, so failed or overshooting pushes
+are recorded as they happen. Repeated trials with small position perturbations give outcome
+probabilities; `successors` keeps the most likely one.
+
+Two physical facts make the thesis's scale (13,000 states, three items) affordable, and both are
+about which items can take part in an action, not about its outcome: items already in a bin lie
+below the floor, where the cart cannot touch them; and an item behind the cart, farther than
+`NEAR_M` from it, is not reached by a drive or push away from it. An outcome simulated once is
+reused for every state that agrees on the cart location, the action and the items that can take
+part.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from collections import deque
+from collections.abc import Callable, Iterator
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from world.controllers import ControlError, pusher_push, pusher_to
+from world.errors import ImitateError
+from world.physics import Physics
+from world.spec import SceneSpec
+
+NEAR_M = 0.6
+SETTLE_S = 3.0
+SETTLE_SPEED_MPS = 0.02
+ACTION_TIMEOUT_S = 12.0
+
+
+@dataclass(frozen=True)
+class InternalModelConfig:
+    n_locations: int = 10
+    trials: int = 1
+    perturbation_m: float = 0.01
+    max_states: int = 20000
+
+    def validate(self) -> InternalModelConfig:
+        if not 3 <= self.n_locations <= 30:
+            raise ImitateError(f"n_locations={self.n_locations} is outside [3, 30]")
+        if not 1 <= self.trials <= 20:
+            raise ImitateError(f"trials={self.trials} is outside [1, 20]")
+        if not 0.0 <= self.perturbation_m <= 0.05:
+            raise ImitateError(f"perturbation_m={self.perturbation_m} is outside [0, 0.05] m")
+        if not 1 <= self.max_states <= 200000:
+            raise ImitateError(f"max_states={self.max_states} is outside [1, 200000]")
+        return self
+
+
+@dataclass(frozen=True)
+class InternalModel:
+    """states[s] = [cart location, item 0 place, item 1 place, ...]; a place >= n_locations is a
+    bin. successors[s, a] is the most likely next state; outcomes[(s, a)] lists (s', p)."""
+
+    locations_x_m: np.ndarray  # (L,)
+    bin_x_m: np.ndarray  # (B,)
+    object_names: tuple[str, ...]
+    action_names: tuple[str, ...]
+    states: np.ndarray  # (S, 1 + N) int16
+    successors: np.ndarray  # (S, A) int32
+    probabilities: np.ndarray  # (S, A) float32, probability of successors[s, a]
+    start: int
+    simulations: int
+
+    @property
+    def n_states(self) -> int:
+        return self.states.shape[0]
+
+    @property
+    def n_locations(self) -> int:
+        return len(self.locations_x_m)
+
+    def place_x_m(self, place: np.ndarray) -> np.ndarray:
+        """x of a location index or a bin index (n_locations + k)."""
+        xs = np.concatenate([self.locations_x_m, self.bin_x_m])
+        return xs[np.asarray(place)]
+
+
+def action_names(n_locations: int) -> tuple[str, ...]:
+    moves = tuple(f"move_{i}" for i in range(n_locations))
+    return moves + ("push_left_1", "push_right_1", "push_left_2", "push_right_2")
+
+
+def floor_locations(spec: SceneSpec, n: int) -> np.ndarray:
+    """n cart positions evenly spread between the walls (the cart's own reach)."""
+    a, p = spec.arena, spec.pusher
+    margin = p.width_m / 2 + 0.01
+    return np.linspace(a.inner_left_m + margin, a.inner_right_m - margin, n)
+
+
+def _over_pit(spec: SceneSpec, x_m: float, margin_m: float) -> bool:
+    return any(b.left_m - margin_m < x_m < b.right_m + margin_m for b in spec.bins)
+
+
+class _Simulator:
+    """Places a discrete state in pymunk, runs one primitive, snaps the result back."""
+
+    def __init__(self, spec: SceneSpec, locations: np.ndarray):
+        self.spec = spec
+        self.loc = locations
+        self.n_loc = len(locations)
+        self.item_ok = np.array(
+            [not _over_pit(spec, x, max(o.bound_radius_m for o in spec.objects)) for x in locations]
+        )
+        self.spacing_m = float(locations[1] - locations[0])
+        self.runs = 0
+
+    def scene_at(self, state: tuple[int, ...], jitter: np.ndarray) -> SceneSpec:
+        spec = self.spec
+        floor_y = spec.arena.floor_y_m
+        objects, stack = [], {}
+        for k, (o, place) in enumerate(zip(spec.objects, state[1:], strict=True)):
+            if place >= self.n_loc:
+                b = spec.bins[place - self.n_loc]
+                level = stack.get(b.name, 0.0)
+                stack[b.name] = level + o.bound_radius_m * 2 + 0.005
+                x, y = b.x_m, floor_y - b.depth_m + o.bound_radius_m + level + 0.001
+            else:
+                x, y = float(self.loc[place] + jitter[k]), floor_y + o.radius_m + 0.0005
+            objects.append(replace(o, x_m=x, y_m=y, angle_rad=0.0))
+        cart_x = self._clear_cart_x(float(self.loc[state[0]] + jitter[-1]), objects)
+        return replace(spec, objects=tuple(objects), pusher=replace(spec.pusher, x_m=cart_x))
+
+    def _clear_cart_x(self, x_m: float, objects) -> float:
+        """The cart position nearest x_m whose footprint touches no floor item."""
+        p, a = self.spec.pusher, self.spec.arena
+        lo, hi = a.inner_left_m + p.width_m / 2, a.inner_right_m - p.width_m / 2
+        floor = [o for o in objects if o.y_m > a.floor_y_m]
+        for dx in np.arange(0.0, a.width_m, 0.01):
+            for x in (x_m - dx, x_m + dx):
+                if lo <= x <= hi and all(
+                    abs(o.x_m - x) > p.width_m / 2 + o.bound_radius_m + 0.005 for o in floor
+                ):
+                    return float(x)
+        return float(x_m)
+
+    def run(self, state: tuple[int, ...], action: int, jitter: np.ndarray) -> tuple[int, ...]:
+        self.runs += 1
+        physics = Physics(self.scene_at(state, jitter), "pusher")
+        try:
+            script = primitive(physics, action, self.loc, self.spacing_m)
+            rate = physics.spec.physics.frame_rate_hz
+            for _ in zip(range(int(ACTION_TIMEOUT_S * rate)), script, strict=False):
+                physics.step_frame()
+        except ControlError:
+            return state
+        for _ in range(int(SETTLE_S * physics.spec.physics.frame_rate_hz)):
+            if np.abs(physics.v_mps).max() < SETTLE_SPEED_MPS:
+                break
+            physics.step_frame()
+        return self.snap(physics)
+
+    def snap(self, physics: Physics) -> tuple[int, ...]:
+        bins = physics.bin_index(physics.xy_m)
+        places = [self.n_loc + int(b) if b >= 0 else -1 for b in bins]
+        free = set(np.flatnonzero(self.item_ok).tolist())
+        on_floor = np.flatnonzero(bins < 0)
+        xs = physics.xy_m[:, 0]
+        # Nearest free location first for the item closest to a location: two items never share.
+        pairs = sorted((abs(self.loc[j] - xs[k]), int(k), j) for k in on_floor for j in free)
+        for _, k, j in pairs:
+            if places[k] >= 0 or j not in free:
+                continue
+            places[k] = j
+            free.discard(j)
+        cart = int(np.argmin(np.abs(self.loc - physics.pusher_body.position.x)))
+        return (cart, *places)
+
+
+def primitive(
+    physics: Physics, action: int, locations: np.ndarray, spacing_m: float
+) -> Iterator[None]:
+    """The controller behind action index `action` (see `action_names`)."""
+    n = len(locations)
+    if action < n:
+        return pusher_to(physics, float(locations[action]))
+    direction = -1 if (action - n) % 2 == 0 else 1
+    distance = spacing_m * (1 if action - n < 2 else 2)
+    target = nearest_item(physics, direction)
+    if target is None:
+        raise ControlError(f"no item on the cart's {'left' if direction < 0 else 'right'}")
+    return pusher_push(physics, target, direction, distance)
+
+
+def nearest_item(physics: Physics, direction: int) -> int | None:
+    """The closest item on the floor on the given side of the cart, or None."""
+    cart_x = physics.pusher_body.position.x
+    on_floor = physics.bin_index(physics.xy_m) < 0
+    ahead = (physics.xy_m[:, 0] - cart_x) * direction > 0
+    candidates = np.flatnonzero(on_floor & ahead)
+    if len(candidates) == 0:
+        return None
+    return int(candidates[np.argmin(np.abs(physics.xy_m[candidates, 0] - cart_x))])
+
+
+def _relevant_key(sim: _Simulator, state: tuple[int, ...], action: int) -> tuple:
+    """What an outcome can depend on: cart location, action and the items that can take part.
+
+    An item can take part if it is on the floor and either near the cart or ahead of it; for a
+    drive, items ahead count only if at least one lies before the target (else the cart stops
+    short of them all)."""
+    n = sim.n_loc
+    cart_x = sim.loc[state[0]]
+    if action < n:
+        direction = np.sign(sim.loc[action] - cart_x)
+        reach = abs(sim.loc[action] - cart_x) + NEAR_M
+    else:
+        direction = -1 if (action - n) % 2 == 0 else 1
+        reach = np.inf
+    near, ahead, in_reach = [], [], False
+    for k, place in enumerate(state[1:]):
+        if place >= n:
+            continue
+        dx = sim.loc[place] - cart_x
+        if abs(dx) < NEAR_M:
+            near.append((k, place))
+        elif dx * direction > 0:
+            ahead.append((k, place))
+            in_reach |= abs(dx) < reach
+    items = near + ahead if in_reach or action >= n else near
+    return (state[0], action, tuple(sorted(items)))
+
+
+def _apply(state: tuple[int, ...], outcome: tuple) -> tuple[int, ...]:
+    """Carry a cached outcome (cart, {item: place}) over to another state with the same key."""
+    cart, moved = outcome
+    new = list(state)
+    new[0] = cart
+    for k, place in moved:
+        new[1 + k] = place
+    return tuple(new)
+
+
+def build_internal_model(
+    spec: SceneSpec,
+    config: InternalModelConfig,
+    rng: np.random.Generator,
+    progress: Callable[[int, int], None] | None = None,
+) -> InternalModel:
+    """Explore breadth-first from the scene's own start state, in the physics."""
+    config.validate()
+    spec = spec.validate()
+    locations = floor_locations(spec, config.n_locations)
+    sim = _Simulator(spec, locations)
+    n_obj = len(spec.objects)
+    actions = action_names(config.n_locations)
+    probe = Physics(spec, "pusher")
+    start = sim.snap(probe)
+    index: dict[tuple[int, ...], int] = {start: 0}
+    order = [start]
+    queue = deque([start])
+    cache: dict[tuple, list[tuple[tuple, float]]] = {}
+    rows: list[list[tuple[int, float]]] = []
+    while queue:
+        state = queue.popleft()
+        row = []
+        for a in range(len(actions)):
+            key = _relevant_key(sim, state, a)
+            if key not in cache:
+                counts: dict[tuple, int] = {}
+                for trial in range(config.trials):
+                    jitter = (
+                        np.zeros(n_obj + 1)
+                        if trial == 0
+                        else rng.normal(0.0, config.perturbation_m, size=n_obj + 1)
+                    )
+                    result = sim.run(state, a, jitter)
+                    outcome = (result[0], tuple((k, result[1 + k]) for k, _ in key[2]))
+                    counts[outcome] = counts.get(outcome, 0) + 1
+                best = max(counts.items(), key=lambda kv: (kv[1], kv[0]))
+                cache[key] = [best[0], best[1] / config.trials]
+            outcome, p = cache[key]
+            nxt = _apply(state, outcome)
+            if nxt not in index:
+                if len(order) >= config.max_states:
+                    raise ImitateError(
+                        f"the internal model exceeds max_states={config.max_states}; raise it or "
+                        "use fewer locations or items"
+                    )
+                index[nxt] = len(order)
+                order.append(nxt)
+                queue.append(nxt)
+            row.append((index[nxt], p))
+        rows.append(row)
+        if progress is not None:
+            progress(len(rows), len(order))
+    return InternalModel(
+        locations_x_m=locations,
+        bin_x_m=np.array([b.x_m for b in spec.bins]),
+        object_names=tuple(o.name for o in spec.objects),
+        action_names=actions,
+        states=np.array(order, dtype=np.int16),
+        successors=np.array([[s for s, _ in r] for r in rows], dtype=np.int32),
+        probabilities=np.array([[p for _, p in r] for r in rows], dtype=np.float32),
+        start=0,
+        simulations=sim.runs,
+    )
+
+
+def model_cache_key(spec: SceneSpec, config: InternalModelConfig) -> str:
+    text = json.dumps({"scene": spec.to_dict(), "config": asdict(config)}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+
+def cached_internal_model(
+    spec: SceneSpec,
+    config: InternalModelConfig,
+    rng: np.random.Generator,
+    cache_dir: Path,
+    progress: Callable[[int, int], None] | None = None,
+) -> InternalModel:
+    """Load the model for this scene and config from `cache_dir`, or build and store it."""
+    path = Path(cache_dir) / f"internal-{model_cache_key(spec, config)}.npz"
+    if path.is_file():
+        data = np.load(path, allow_pickle=False)
+        return InternalModel(
+            locations_x_m=data["locations_x_m"],
+            bin_x_m=data["bin_x_m"],
+            object_names=tuple(str(x) for x in data["object_names"]),
+            action_names=tuple(str(x) for x in data["action_names"]),
+            states=data["states"],
+            successors=data["successors"],
+            probabilities=data["probabilities"],
+            start=int(data["start"]),
+            simulations=int(data["simulations"]),
+        )
+    model = build_internal_model(spec, config, rng, progress)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz")
+    with os.fdopen(fd, "wb") as f:
+        np.savez_compressed(
+            f,
+            locations_x_m=model.locations_x_m,
+            bin_x_m=model.bin_x_m,
+            object_names=np.array(model.object_names),
+            action_names=np.array(model.action_names),
+            states=model.states,
+            successors=model.successors,
+            probabilities=model.probabilities,
+            start=model.start,
+            simulations=model.simulations,
+        )
+    os.replace(tmp, path)
+    return model
