@@ -187,7 +187,7 @@ class Physics:
         first, second = (ca, cb) if ca >= CT_OBJECT0 else (cb, ca)
         if first >= CT_OBJECT0:
             self.events.append(
-                CollisionEvent(self.frame, self._label(first), self._label(second), speed)
+                CollisionEvent(self.frame + 1, self._label(first), self._label(second), speed)
             )
 
     def _separate(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:

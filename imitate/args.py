@@ -1,0 +1,67 @@
+"""Argument types shared by subcommands: each rejects a bad value with a message naming it,
+the valid range and the fix (argparse turns it into one line and exit code 2)."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from pathlib import Path
+
+
+def int_in(lo: int, hi: int | None = None) -> Callable[[str], int]:
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if value < lo or (hi is not None and value > hi):
+            where = f"[{lo}, {hi}]" if hi is not None else f">= {lo}"
+            raise argparse.ArgumentTypeError(f"{value} is outside the valid range {where}")
+        return value
+
+    return parse
+
+
+def float_in(lo: float, hi: float) -> Callable[[str], float]:
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(
+                f"{value:g} is outside the valid range [{lo:g}, {hi:g}]"
+            )
+        return value
+
+    return parse
+
+
+def output_path(suffix: str) -> Callable[[str], Path]:
+    """A file to be written: the right suffix, in a directory that exists, not a directory."""
+
+    def parse(text: str) -> Path:
+        path = Path(text)
+        if path.suffix != suffix:
+            raise argparse.ArgumentTypeError(f"{text!r} must end in {suffix}")
+        if path.is_dir():
+            raise argparse.ArgumentTypeError(f"{text!r} is a directory; give a file name")
+        if not path.parent.is_dir():
+            raise argparse.ArgumentTypeError(
+                f"directory {str(path.parent)!r} does not exist; create it first"
+            )
+        return path
+
+    return parse
+
+
+def input_file(suffixes: tuple[str, ...]) -> Callable[[str], Path]:
+    def parse(text: str) -> Path:
+        path = Path(text)
+        if not path.is_file():
+            raise argparse.ArgumentTypeError(f"file {text!r} does not exist")
+        if path.suffix not in suffixes:
+            raise argparse.ArgumentTypeError(f"{text!r} must end in one of {', '.join(suffixes)}")
+        return path
+
+    return parse

@@ -1,0 +1,134 @@
+"""`imitate demo`: one scripted demonstration, saved as a Rerun recording plus a JSON report."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+from rich.markup import escape
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+from imitate.args import float_in, input_file, int_in, output_path
+from imitate.files import write_json_atomic
+from world.demonstrator import run_demonstration
+from world.episode import Episode
+from world.errors import ImitateError
+from world.generate import MAX_OBJECTS, generate_scene
+from world.record import save_episode
+from world.spec import TASKS, SceneSpec, load_scene
+
+DEFAULT_OBJECTS = 3
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "demo",
+        help="record one scripted demonstration (frames + ground truth) to an .rrd file",
+        description="Generate (or load) a scene, let the scripted hand perform the task, and "
+        "save frames and ground truth as a Rerun recording.",
+    )
+    p.add_argument("--task", choices=TASKS, help="task to demonstrate (required without --scene)")
+    p.add_argument("--seed", type=int_in(0), required=True, metavar="N",
+                   help="seed for the scene layout, the demonstrator and camera noise")
+    p.add_argument("--objects", type=int_in(1, MAX_OBJECTS), default=None, metavar="K",
+                   help=f"number of objects in a generated scene (default {DEFAULT_OBJECTS})")
+    p.add_argument("--noise", type=float_in(0.0, 64.0), default=None, metavar="SIGMA",
+                   help="camera Gaussian noise sigma in grey levels, 0..64")
+    p.add_argument("--scene", type=input_file((".toml", ".json")), metavar="FILE",
+                   help="scene file (.toml or .json) instead of a generated scene")
+    p.add_argument("--out", type=output_path(".rrd"), required=True, metavar="PATH.rrd",
+                   help="Rerun recording to write")
+    p.add_argument("--report", type=output_path(".json"), metavar="PATH.json",
+                   help="JSON report to write (task, seed, frames, duration_s, success, ...)")
+    p.set_defaults(run=run)
+
+
+def scene_for(args: argparse.Namespace) -> SceneSpec:
+    """The scene the arguments ask for, with the requested camera noise."""
+    if args.scene is not None:
+        if args.objects is not None:
+            raise ImitateError("--objects applies to generated scenes; drop it or drop --scene")
+        spec = load_scene(args.scene)
+        if args.task is not None and args.task != spec.task:
+            raise ImitateError(
+                f"--task {args.task} differs from task {spec.task!r} in {str(args.scene)!r}; "
+                "drop --task or make them agree"
+            )
+    else:
+        if args.task is None:
+            raise ImitateError(
+                f"--task is required without --scene; choose one of {', '.join(TASKS)}"
+            )
+        spec = generate_scene(args.task, args.seed, args.objects or DEFAULT_OBJECTS)
+    if args.noise is not None:
+        spec = spec.with_camera(noise_sigma=args.noise)
+    return spec
+
+
+def report_of(episode: Episode, out: str, wall_s: float) -> dict[str, Any]:
+    return {
+        "task": episode.spec.task,
+        "seed": episode.seed,
+        "frames": episode.n_frames,
+        "duration_s": round(episode.duration_s, 6),
+        "success": episode.success,
+        "objects": len(episode.spec.objects),
+        "items": [
+            {"name": o.name, "shape": o.shape, "colour": o.colour,
+             "final_bin": (episode.spec.bins[b].name if (b := int(bi)) >= 0 else None)}
+            for o, bi in zip(episode.spec.objects, episode.truth.bin_index[-1], strict=True)
+        ],
+        "collisions": len(episode.truth.events),
+        "frames_per_second": round(episode.n_frames / wall_s, 1),
+        "out": out,
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.report is not None and args.report.resolve() == args.out.resolve():
+        raise ImitateError("--report and --out name the same file; give two paths")
+    spec = scene_for(args)
+    with Progress(
+        TextColumn(f"[bold]{spec.task}[/] seed {args.seed}: {{task.description}}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=Console(stderr=True),
+        transient=True,
+    ) as bar:
+        job = bar.add_task("simulate frames", total=None)
+        start = time.perf_counter()
+        episode = run_demonstration(spec, args.seed,
+                                    progress=lambda n: bar.update(job, completed=n))
+        wall_s = time.perf_counter() - start
+        bar.update(job, total=episode.n_frames, completed=episode.n_frames)
+        bar.add_task("write recording", total=None)
+        save_episode(episode, args.out)
+    report = report_of(episode, str(args.out), wall_s)
+    if args.report is not None:
+        write_json_atomic(args.report, report)
+    print_summary(report, args.report)
+    return 0
+
+
+def print_summary(report: dict[str, Any], report_path: Path | None) -> None:
+    """A few `key: value` lines; paths are never wrapped or cut, so they can be copied."""
+    in_bin = sum(o["final_bin"] is not None for o in report["items"])
+    rows = [
+        ("task / seed", f"{report['task']} / {report['seed']}"),
+        ("frames", f"{report['frames']} ({report['duration_s']:.2f} s of simulated time)"),
+        ("objects in a bin", f"{in_bin} of {report['objects']}"),
+        ("success", "[green]yes[/]" if report["success"] else "[red]no[/]"),
+        ("speed", f"{report['frames_per_second']:.0f} frames/s (simulate, render, truth)"),
+        ("recording", escape(report["out"])),
+        ("view it with", escape(f"rerun {report['out']}")),
+    ]
+    if report_path is not None:
+        rows.append(("report", escape(str(report_path))))
+    console = Console(soft_wrap=True)
+    console.print("[bold]imitate demo[/]")
+    for key, value in rows:
+        console.print(f"  [bold]{key + ':':<18}[/]{value}")

@@ -1,0 +1,140 @@
+"""The `imitate` command line, run in-process: demo end to end, bad input, bench."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from rerun.chunk import RrdReader
+
+from imitate.cli import main
+from world.generate import generate_scene
+
+REPORT_KEYS = {"task", "seed", "frames", "duration_s", "success", "objects",
+               "frames_per_second", "out"}
+
+
+def run(capsys: pytest.CaptureFixture, *argv: str) -> tuple[int, str, str]:
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def image_rows(path: Path) -> int:
+    store = RrdReader(path).store()
+    return sum(c.num_rows for c in store.stream() if c.entity_path == "/camera/image")
+
+
+def test_demo_writes_recording_and_report(tmp_path: Path, capsys: pytest.CaptureFixture):
+    out, report = tmp_path / "demo.rrd", tmp_path / "demo.json"
+    code, stdout, err = run(capsys, "demo", "--task", "clean", "--seed", "3", "--objects", "1",
+                            "--out", str(out), "--report", str(report))
+    assert code == 0, err
+    data = json.loads(report.read_text())
+    assert REPORT_KEYS <= set(data)
+    assert (data["task"], data["seed"], data["objects"]) == ("clean", 3, 1)
+    assert data["success"] is True
+    assert data["frames"] == image_rows(out) > 30
+    assert data["duration_s"] == pytest.approx((data["frames"] - 1) / 30.0)
+    assert "success" in stdout and str(out) in stdout
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["demo.json", "demo.rrd"]
+
+
+def test_demo_from_scene_file_with_noise(tmp_path: Path, capsys: pytest.CaptureFixture):
+    scene = tmp_path / "scene.json"
+    scene.write_text(generate_scene("sort", 5, 1).to_json())
+    out = tmp_path / "demo.rrd"
+    code, _, err = run(capsys, "demo", "--scene", str(scene), "--seed", "1", "--noise", "8",
+                       "--out", str(out))
+    assert code == 0, err
+    docs = [c for c in RrdReader(out).store().stream() if c.entity_path == "/world/scene"]
+    spec = json.loads(docs[0].to_record_batch().column("TextDocument:text").to_pylist()[0][0])
+    assert spec["task"] == "sort" and spec["camera"]["noise_sigma"] == 8.0
+
+
+@pytest.mark.parametrize(
+    ("argv", "problem"),
+    [
+        (["--task", "clean", "--seed", "-1"], "--seed"),
+        (["--task", "clean", "--seed", "0", "--objects", "11"], "--objects"),
+        (["--task", "clean", "--seed", "0", "--objects", "0"], "--objects"),
+        (["--task", "clean", "--seed", "0", "--noise", "65"], "--noise"),
+        (["--task", "fold", "--seed", "0"], "--task"),
+        (["--task", "clean"], "--seed"),
+        (["--seed", "0"], "--task"),
+        (["--task", "clean", "--seed", "x"], "--seed"),
+        (["--task", "clean", "--seed", "0", "--scene", "missing.toml"], "--scene"),
+        (["--task", "clean", "--seed", "0", "--report", "nodir/r.json"], "nodir"),
+    ],
+)
+def test_bad_arguments_exit_2_with_one_line(argv, problem, tmp_path: Path,
+                                           capsys: pytest.CaptureFixture,
+                                           monkeypatch: pytest.MonkeyPatch):
+    monkeypatch.chdir(tmp_path)
+    code, stdout, err = run(capsys, "demo", *argv, "--out", "demo.rrd")
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1 and problem in err, err
+    assert "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("out", ["demo.txt", "nodir/demo.rrd"])
+def test_bad_out_path_exit_2(out: str, tmp_path: Path, capsys: pytest.CaptureFixture,
+                             monkeypatch: pytest.MonkeyPatch):
+    monkeypatch.chdir(tmp_path)
+    code, _, err = run(capsys, "demo", "--task", "clean", "--seed", "0", "--out", out)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "--out" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def overlapping_scene() -> dict:
+    data = json.loads(generate_scene("clean", 0, 2).to_json())
+    data["objects"][1]["x_m"] = data["objects"][0]["x_m"] + 0.01
+    return data
+
+
+@pytest.mark.parametrize(
+    ("name", "text", "problem"),
+    [
+        ("overlap.json", json.dumps(overlapping_scene()), "overlap"),
+        ("broken.toml", "task = [", "not valid toml"),
+        ("colour.json", json.dumps({**overlapping_scene(), "objects": [
+            {**overlapping_scene()["objects"][0], "colour": "plaid"}]}), "plaid"),
+    ],
+)
+def test_bad_scene_file_exit_2_naming_the_problem(name, text, problem, tmp_path: Path,
+                                                  capsys: pytest.CaptureFixture):
+    scene = tmp_path / name
+    scene.write_text(text)
+    out, report = tmp_path / "demo.rrd", tmp_path / "demo.json"
+    code, _, err = run(capsys, "demo", "--scene", str(scene), "--seed", "0",
+                       "--out", str(out), "--report", str(report))
+    assert code == 2
+    assert err.startswith("imitate: error:") and problem in err
+    assert len(err.strip().splitlines()) == 1
+    assert not out.exists() and not report.exists()
+    assert [p.name for p in tmp_path.iterdir()] == [name]
+
+
+def test_rerun_off_fails_the_demo(tmp_path: Path, capsys: pytest.CaptureFixture,
+                                  monkeypatch: pytest.MonkeyPatch):
+    monkeypatch.setenv("RERUN", "off")
+    out, report = tmp_path / "demo.rrd", tmp_path / "demo.json"
+    code, _, err = run(capsys, "demo", "--task", "clean", "--seed", "0", "--objects", "1",
+                       "--out", str(out), "--report", str(report))
+    assert code == 2 and "RERUN=off" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_bench_json_quick(capsys: pytest.CaptureFixture):
+    code, stdout, err = run(capsys, "bench", "--json", "--quick")
+    assert code == 0, err
+    figures = json.loads(stdout)
+    assert figures["sim_render_fps"] > 0
+    assert figures["sim_render_truth_fps"] > 0
+
+
+def test_no_subcommand_is_a_usage_error(capsys: pytest.CaptureFixture):
+    code, _, err = run(capsys)
+    assert code == 2 and "imitate: error:" in err

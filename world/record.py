@@ -1,0 +1,223 @@
+"""Rerun logging of an `Episode` at the DESIGN.md entity paths, and atomic `.rrd` saving.
+
+Logging is an observer: `log_episode` takes an explicit `rr.RecordingStream` and only reads the
+episode. Points are in the camera model's pixel coordinates (pixel centres at integers, as
+`CameraModel.to_px` gives them), so tools can map them back with `CameraModel.to_m`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import uuid
+from pathlib import Path
+
+import cv2
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from world.episode import Episode
+from world.errors import ImitateError
+from world.render import HAND_RGB, PUSHER_RGB, SKY_RGB
+from world.spec import PALETTE_RGB
+from world.truth import MIN_VISIBLE_FRAC
+from world.vocabulary import Behaviour
+
+APPLICATION_ID = "imitate"
+IMAGE_PATH = "camera/image"
+MASKS_PATH = "world/truth/masks"
+OBJECTS_PATH = "world/truth/objects"
+BEHAVIOURS_PATH = "world/truth/behaviours"
+EVENTS_PATH = "world/truth/events"
+PLOTS_PATH = "world/truth/plots"
+SCENE_PATH = "world/scene"
+EPISODE_PATH = "world/episode"
+_RECORDING_NAMESPACE = uuid.UUID("6f1d6c1e-2f7a-4b8e-9a53-0c4f1f7e5a10")
+
+
+def recording_id_for(episode: Episode) -> str:
+    """A recording id fixed by task, seed and scene: same run, same id."""
+    scene_sha = hashlib.sha256(episode.spec.to_json().encode()).hexdigest()[:16]
+    key = f"{episode.spec.task}/{episode.seed}/{episode.agent}/{scene_sha}"
+    return str(uuid.uuid5(_RECORDING_NAMESPACE, key))
+
+
+def _set_frame(rec: rr.RecordingStream, frame: int, period_s: float) -> None:
+    rec.set_time("frame", sequence=frame)
+    rec.set_time("time", duration=frame * period_s)
+
+
+def _agent_inside(episode: Episode) -> np.ndarray:
+    """(T,) bool: the agent's centre lies inside the image."""
+    cam = episode.camera
+    uv = cam.to_px(episode.truth.agent_xy_m)
+    return (
+        np.isfinite(uv).all(axis=1)
+        & (uv[:, 0] >= -0.5)
+        & (uv[:, 0] < cam.width_px - 0.5)
+        & (uv[:, 1] >= -0.5)
+        & (uv[:, 1] < cam.height_px - 0.5)
+    )
+
+
+def _log_static(episode: Episode, rec: rr.RecordingStream) -> None:
+    truth = episode.truth
+    n = len(truth.names)
+    classes = [rr.AnnotationInfo(id=0, label="background", color=SKY_RGB)]
+    classes += [
+        rr.AnnotationInfo(id=i + 1, label=name, color=PALETTE_RGB[colour])
+        for i, (name, colour) in enumerate(zip(truth.names, truth.colours, strict=True))
+    ]
+    if truth.agent != "none":
+        agent_rgb = HAND_RGB if truth.agent == "hand" else PUSHER_RGB
+        classes.append(rr.AnnotationInfo(id=n + 1, label=truth.agent, color=agent_rgb))
+    rec.log(MASKS_PATH, rr.AnnotationContext(classes), static=True)
+    rec.log(SCENE_PATH, rr.TextDocument(episode.spec.to_json(), media_type="text/plain"),
+            static=True)
+    summary = {
+        "task": episode.spec.task,
+        "seed": episode.seed,
+        "agent": episode.agent,
+        "frames": episode.n_frames,
+        "frame_period_s": episode.frame_period_s,
+        "duration_s": episode.duration_s,
+        "success": episode.success,
+    }
+    rec.log(EPISODE_PATH, rr.TextDocument(json.dumps(summary, indent=2, sort_keys=True),
+                                          media_type="text/plain"), static=True)
+    for name, colour in zip(truth.names, truth.colours, strict=True):
+        for axis in ("x_m", "y_m"):
+            rec.log(f"{PLOTS_PATH}/{name}/{axis}",
+                    rr.SeriesLines(names=f"{name} {axis}", colors=PALETTE_RGB[colour]),
+                    static=True)
+
+
+def _log_plots(episode: Episode, rec: rr.RecordingStream) -> None:
+    """Truth x and y of every object, one column send per series."""
+    truth = episode.truth
+    frames = np.arange(episode.n_frames)
+    indexes = [
+        rr.TimeColumn("frame", sequence=frames),
+        rr.TimeColumn("time", duration=frames * episode.frame_period_s),
+    ]
+    for i, name in enumerate(truth.names):
+        for k, axis in enumerate(("x_m", "y_m")):
+            rec.send_columns(f"{PLOTS_PATH}/{name}/{axis}", indexes=indexes,
+                             columns=rr.Scalars.columns(scalars=truth.xy_m[:, i, k]))
+
+
+def _behaviour_text(episode: Episode, t: int, i: int) -> str:
+    truth = episode.truth
+    label = Behaviour(int(truth.label[t, i])).name
+    x, y = truth.xy_m[t, i]
+    vx, vy = truth.v_mps[t, i]
+    return f"{label}: {truth.names[i]} at ({x:.3f}, {y:.3f}) m, v ({vx:.2f}, {vy:.2f}) m/s"
+
+
+def log_episode(episode: Episode, rec: rr.RecordingStream) -> None:
+    """Log frames, masks, truth points, behaviour changes, collisions, plots and the scene."""
+    truth = episode.truth
+    names = truth.names
+    period_s = episode.frame_period_s
+    colours = [PALETTE_RGB[c] for c in truth.colours]
+    uv = episode.camera.to_px(truth.xy_m)
+    visible = truth.visible_frac >= MIN_VISIBLE_FRAC
+    agent = truth.agent
+    agent_uv = episode.camera.to_px(truth.agent_xy_m)
+    agent_inside = _agent_inside(episode) if agent != "none" else np.zeros(episode.n_frames, bool)
+    events_by_frame: dict[int, list] = {}
+    for event in truth.events:
+        events_by_frame.setdefault(event.frame, []).append(event)
+
+    _log_static(episode, rec)
+    for t in range(episode.n_frames):
+        _set_frame(rec, t, period_s)
+        ok, png = cv2.imencode(".png", cv2.cvtColor(episode.frames[t], cv2.COLOR_RGB2BGR))
+        if not ok:
+            raise ImitateError(f"PNG encoding of frame {t} failed")
+        rec.log(IMAGE_PATH, rr.EncodedImage(contents=png.tobytes(), media_type="image/png"))
+        rec.log(MASKS_PATH, rr.SegmentationImage(episode.masks[t], opacity=0.35))
+        for i, name in enumerate(names):
+            if visible[t, i]:
+                rec.log(f"{OBJECTS_PATH}/{name}",
+                        rr.Points2D([uv[t, i]], labels=[name], colors=[colours[i]]))
+            if t == 0 or truth.label[t, i] != truth.label[t - 1, i]:
+                rec.log(f"{BEHAVIOURS_PATH}/{name}",
+                        rr.TextLog(_behaviour_text(episode, t, i), level=rr.TextLogLevel.INFO))
+        if agent_inside[t]:
+            rec.log(f"{OBJECTS_PATH}/{agent}", rr.Points2D([agent_uv[t]], labels=[agent]))
+        for event in events_by_frame.get(t, ()):
+            rec.log(EVENTS_PATH, rr.TextLog(
+                f"collision: {event.a} with {event.b} at {event.normal_speed_mps:.2f} m/s",
+                level=rr.TextLogLevel.INFO,
+            ))
+    _log_plots(episode, rec)
+
+
+def default_blueprint(names: tuple[str, ...]) -> rrb.Blueprint:
+    """The frame with masks and truth points overlaid, plots of every object's truth x and y,
+    the behaviour and collision logs and the scene spec."""
+
+    def plots(axis: str) -> list[str]:
+        return [f"/{PLOTS_PATH}/{name}/{axis}" for name in names]
+
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                rrb.Spatial2DView(
+                    name="camera + truth",
+                    origin="/",
+                    contents=[f"/{IMAGE_PATH}", f"/{MASKS_PATH}", f"/{OBJECTS_PATH}/**"],
+                ),
+                rrb.Horizontal(
+                    rrb.TimeSeriesView(name="truth x (m)", origin="/", contents=plots("x_m")),
+                    rrb.TimeSeriesView(name="truth y (m)", origin="/", contents=plots("y_m")),
+                ),
+                row_shares=[3, 2],
+            ),
+            rrb.Vertical(
+                rrb.TextLogView(name="behaviours", origin=f"/{BEHAVIOURS_PATH}"),
+                rrb.TextLogView(name="collisions", origin=f"/{EVENTS_PATH}"),
+                rrb.TextDocumentView(name="scene", origin=f"/{SCENE_PATH}"),
+            ),
+            column_shares=[3, 2],
+        ),
+        collapse_panels=True,
+    )
+
+
+def save_episode(episode: Episode, path: str | Path) -> Path:
+    """Write the episode's recording to `path` atomically (temp file in the same directory,
+    then rename); raise `ImitateError` if Rerun wrote nothing (e.g. RERUN=off)."""
+    path = Path(path)
+    if path.suffix != ".rrd":
+        raise ImitateError(f"recording path {str(path)!r} must end in .rrd")
+    if not path.parent.is_dir():
+        raise ImitateError(
+            f"directory {str(path.parent)!r} for the recording does not exist; create it first"
+        )
+    tmp = path.with_name(f".{path.name}.{os.getpid()}-{uuid.uuid4().hex[:8]}.tmp")
+    rec = rr.RecordingStream(
+        application_id=APPLICATION_ID,
+        recording_id=recording_id_for(episode),
+        batcher_config=rr.ChunkBatcherConfig.NEVER(),
+    )
+    try:
+        rec.save(tmp, default_blueprint=default_blueprint(episode.truth.names))
+        try:
+            rec.send_recording_name(f"{episode.spec.task} seed {episode.seed}")
+            log_episode(episode, rec)
+            rec.flush()
+        finally:
+            rec.disconnect()  # closes the file sink: the footer is written before this returns
+        if not tmp.is_file() or tmp.stat().st_size == 0:
+            raise ImitateError(
+                f"the recording was not written to {str(path)!r}: Rerun saved nothing. "
+                "The environment variable RERUN=off disables saving; unset it and run again"
+            )
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
