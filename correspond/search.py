@@ -77,50 +77,63 @@ def astar(
     if not np.isfinite(cost).all() or (cost < 0).any():
         raise ValueError("cost must be finite and >= 0 (D is a distance)")
     h = heuristic or (lambda s, j: 0.0)
-    edges = [
-        [(int(a), int(t)) for a, t in enumerate(row) if t >= 0] for row in successors.tolist()
-    ]
-    d = cost.tolist()
-    best: dict[tuple[int, int], float] = {(start, 0): d[start][0]}
-    parent: dict[tuple[int, int], tuple[tuple[int, int], int]] = {}
-    settled: set[tuple[int, int]] = set()
+    # Nodes are ints s * J + j; each state's distinct successors once (many actions coincide).
+    edges: list[list[tuple[int, int]]] = []
+    for row in successors.tolist():
+        seen: dict[int, int] = {}
+        for a, t in enumerate(row):
+            if t >= 0 and t not in seen:
+                seen[t] = a
+        edges.append([(a, t) for t, a in seen.items()])
+    d = cost.ravel().tolist()
+    n_nodes = n_states * n_obs
+    inf = float("inf")
+    best = [inf] * n_nodes
+    parent = [-1] * n_nodes
+    via = [STAY] * n_nodes
+    settled = bytearray(n_nodes)
     tree = []
-    heap = [(d[start][0] + h(start, 0), d[start][0], start, 0)]
+    root = start * n_obs
+    best[root] = d[root]
+    heap = [(d[root] + h(start, 0), d[root], root)]
+    push, pop = heapq.heappush, heapq.heappop
     expanded = 0
-    goal = None
+    goal = -1
+    last = n_obs - 1
     while heap:
-        _, g, s, j = heapq.heappop(heap)
-        node = (s, j)
-        if node in settled:
+        _, g, node = pop(heap)
+        if settled[node]:
             continue
-        settled.add(node)
+        settled[node] = 1
         expanded += 1
-        if node in parent:
-            tree.append((parent[node][0], node))
-        if j == n_obs - 1:
+        if parent[node] >= 0:
+            tree.append((divmod(parent[node], n_obs), divmod(node, n_obs)))
+        s, j = divmod(node, n_obs)
+        if j == last:
             goal = node
             break
-        moves = [(a, t, j) for a, t in edges[s]]
-        moves += [(a, t, j + 1) for a, t in edges[s]]
-        moves.append((STAY, s, j + 1))
-        for a, t, k in moves:
-            child = (t, k)
-            if child in settled:
+        candidates = [(a, t * n_obs + j) for a, t in edges[s]]
+        candidates += [(a, t * n_obs + j + 1) for a, t in edges[s]]
+        candidates.append((STAY, node + 1))
+        for a, child in candidates:
+            if settled[child]:
                 continue
-            g2 = g + d[t][k]
-            if g2 < best.get(child, float("inf")):
+            g2 = g + d[child]
+            if g2 < best[child]:
                 best[child] = g2
-                parent[child] = (node, a)
-                heapq.heappush(heap, (g2 + h(t, k), g2, t, k))
-    if goal is None:
+                parent[child] = node
+                via[child] = a
+                t, k = divmod(child, n_obs)
+                push(heap, (g2 + h(t, k), g2, child))
+    if goal < 0:
         raise ValueError("no path reaches the last observed state")
-    path, actions = [goal], []
-    while path[-1] in parent:
-        prev, a = parent[path[-1]]
-        path.append(prev)
-        actions.append(a)
-    path.reverse()
+    chain, actions = [goal], []
+    while parent[chain[-1]] >= 0:
+        actions.append(via[chain[-1]])
+        chain.append(parent[chain[-1]])
+    chain.reverse()
     actions.reverse()
+    path = [divmod(n, n_obs) for n in chain]
     return SearchResult(
         path=tuple(path),
         actions=tuple(actions),

@@ -1,0 +1,232 @@
+"""Reward-driven learning of the distance function (thesis ch. 5, Algorithm 2.1).
+
+Each iteration, for every demonstration k: search with the current D (exploitation) and with D
+plus Gaussian noise (exploration); execute both policies in the physics and reward them. Then D
+is pulled toward the better policy's search and pushed away from the worse one, scaled by the
+reward difference and normalised by the spread of rewards across the batch:
+
+    Delta_i = sum_k (Delta_ki + eps) (R_k - R~_k) / max(|max R - min R~|, |max R~ - min R|)
+
+`update="thesis"` regresses D toward those per-node targets (better-path nodes below the worse
+path's cheapest exclusive node, worse-path nodes and the better path's siblings above the better
+path, each by the margin eps); `update="margin"` is the maximum-margin-planning variant: a hinge
+loss asking the better path to cost less than the worse one by eps.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from correspond.distance import DistanceNet
+from correspond.execute import execute_policy
+from correspond.features import FeatureSet, feature_set
+from correspond.internal_model import InternalModel
+from correspond.search import SearchResult, astar
+from observe.model import DemonstrationModel
+from world.errors import ImitateError
+from world.spec import SceneSpec
+
+UPDATES = ("thesis", "margin")
+
+
+@dataclass(frozen=True)
+class LearnConfig:
+    iterations: int = 100
+    update: str = "thesis"
+    exploration_sigma: float = 0.5
+    margin: float = 0.1
+    step_fraction: float = 0.5
+    learning_rate: float = 0.01
+    train_steps: int = 150
+    hidden: int = 32
+
+    def validate(self) -> LearnConfig:
+        if self.update not in UPDATES:
+            raise ImitateError(f"update={self.update!r} is unknown; choose one of {UPDATES}")
+        if not 1 <= self.iterations <= 10000:
+            raise ImitateError(f"iterations={self.iterations} is outside [1, 10000]")
+        if not 0.0 < self.exploration_sigma <= 10.0:
+            raise ImitateError(f"exploration_sigma={self.exploration_sigma} is outside (0, 10]")
+        return self
+
+
+@dataclass(frozen=True)
+class Demonstration:
+    """One demonstration to learn from: its scene, the robot's model of it, what was seen."""
+
+    spec: SceneSpec
+    model: InternalModel
+    observed: DemonstrationModel
+    features: FeatureSet = field(repr=False)
+
+    @classmethod
+    def build(cls, spec: SceneSpec, model: InternalModel, observed: DemonstrationModel):
+        return cls(spec, model, observed, feature_set(spec, model, observed))
+
+
+@dataclass(frozen=True)
+class IterationRecord:
+    iteration: int
+    current_reward: float  # mean over demonstrations
+    new_reward: float
+    nodes_expanded: int
+    current: tuple[SearchResult, ...] = field(repr=False)
+    new: tuple[SearchResult, ...] = field(repr=False)
+    current_rewards: tuple[float, ...] = ()
+    new_rewards: tuple[float, ...] = ()
+
+
+class Learner:
+    """Holds D and the per-demonstration reward cache (physics is deterministic, so a policy's
+    reward is computed once)."""
+
+    def __init__(
+        self,
+        demos: list[Demonstration],
+        config: LearnConfig,
+        rng: np.random.Generator,
+        torch_generator: torch.Generator,
+    ):
+        if not demos:
+            raise ImitateError("learning needs at least one demonstration")
+        sizes = {d.features.pair_size for d in demos}
+        if len(sizes) != 1:
+            raise ImitateError("all demonstrations must have the same number of items")
+        self.demos = demos
+        self.config = config.validate()
+        self.rng = rng
+        self.net = DistanceNet(sizes.pop(), torch_generator, config.hidden)
+        self.optimiser = torch.optim.Adam(self.net.parameters(), lr=config.learning_rate)
+        self._rewards: dict[tuple[int, tuple[int, ...]], float] = {}
+
+    def reward(self, k: int, result: SearchResult) -> float:
+        key = (k, result.robot_actions)
+        if key not in self._rewards:
+            d = self.demos[k]
+            self._rewards[key] = execute_policy(d.spec, d.model, result.robot_actions, 0)[1]
+        return self._rewards[key]
+
+    def search(self, k: int, noisy: bool) -> SearchResult:
+        d = self.demos[k]
+        cost = self.net.matrix(d.features)
+        if noisy:
+            sigma = self.config.exploration_sigma * float(cost.std() + 1e-6)
+            cost = np.maximum(cost + self.rng.normal(0.0, sigma, size=cost.shape), 0.0)
+        return astar(d.model.successors, cost, d.model.start)
+
+    def step(self, iteration: int) -> IterationRecord:
+        current = tuple(self.search(k, noisy=False) for k in range(len(self.demos)))
+        new = tuple(self.search(k, noisy=True) for k in range(len(self.demos)))
+        r_cur = np.array([self.reward(k, r) for k, r in enumerate(current)])
+        r_new = np.array([self.reward(k, r) for k, r in enumerate(new)])
+        self.update(current, new, r_cur, r_new)
+        return IterationRecord(
+            iteration=iteration,
+            current_reward=float(r_cur.mean()),
+            new_reward=float(r_new.mean()),
+            nodes_expanded=int(sum(r.nodes_expanded for r in current + new)),
+            current=current,
+            new=new,
+            current_rewards=tuple(float(x) for x in r_cur),
+            new_rewards=tuple(float(x) for x in r_new),
+        )
+
+    def update(self, current, new, r_cur: np.ndarray, r_new: np.ndarray) -> None:
+        spread = max(abs(r_new.max() - r_cur.min()), abs(r_cur.max() - r_new.min()))
+        if spread <= 1e-9:
+            return
+        weights = (r_new - r_cur) / spread
+        terms = []
+        for k, w in enumerate(weights):
+            if abs(w) < 1e-9 or current[k].path == new[k].path:
+                continue
+            better, worse = (new[k], current[k]) if w > 0 else (current[k], new[k])
+            terms.append((k, better, worse, abs(float(w))))
+        if not terms:
+            return
+        if self.config.update == "thesis":
+            self._thesis_update(terms)
+        else:
+            self._margin_update(terms)
+
+    def _targets(self, k: int, better: SearchResult, worse: SearchResult, w: float):
+        """Per-node changes Delta_ki toward the better policy: (states, slices, target D,
+        group) with group 0 = better path, 1 = worse path only, 2 = the better path's siblings."""
+        fs = self.demos[k].features
+        eps = self.config.margin
+        best_nodes = list(dict.fromkeys(better.path))
+        on_path = set(best_nodes)
+        worse_only = [n for n in dict.fromkeys(worse.path) if n not in on_path]
+        siblings = list(
+            dict.fromkeys(c for p, c in better.tree if p in on_path and c not in on_path)
+        )
+        siblings = [n for n in siblings if n not in set(worse_only)]
+        nodes = best_nodes + worse_only + siblings
+        group = np.array([0] * len(best_nodes) + [1] * len(worse_only) + [2] * len(siblings))
+        states = np.array([n[0] for n in nodes])
+        slices = np.array([n[1] for n in nodes])
+        with torch.no_grad():
+            d = self.net.pairs(fs, states, slices).numpy().astype(np.float64)
+        best_d = d[group == 0]
+        delta = np.zeros(len(nodes))
+        if (group == 1).any():
+            delta[group == 0] = np.minimum(0.0, d[group == 1].min() - eps - best_d)
+        delta[group > 0] = np.maximum(0.0, best_d.max() + eps - d[group > 0])
+        target = np.maximum(0.0, d + self.config.step_fraction * w * delta)
+        return states, slices, target, group
+
+    def _thesis_update(self, terms) -> None:
+        """Regress D toward the targets; each group weighs the same whatever its size, so the
+        many siblings do not drown the few nodes of the better path."""
+        batches = []
+        for k, b, wr, w in terms:
+            s, j, t, g = self._targets(k, b, wr, w)
+            weight = np.zeros(len(g))
+            for grp in np.unique(g):
+                weight[g == grp] = 1.0 / (g == grp).sum()
+            batches.append((k, s, j, torch.as_tensor(t, dtype=torch.float32),
+                            torch.as_tensor(weight, dtype=torch.float32)))
+        for _ in range(self.config.train_steps):
+            self.optimiser.zero_grad()
+            loss = sum(
+                (wt * (self.net.pairs(self.demos[k].features, s, j) - t) ** 2).sum()
+                for k, s, j, t, wt in batches
+            )
+            loss.backward()
+            self.optimiser.step()
+
+    def _margin_update(self, terms) -> None:
+        eps = self.config.margin
+        for _ in range(self.config.train_steps):
+            self.optimiser.zero_grad()
+            loss = 0.0
+            for k, better, worse, w in terms:
+                fs = self.demos[k].features
+                b = np.array(better.path)
+                wr = np.array(worse.path)
+                cost_b = self.net.pairs(fs, b[:, 0], b[:, 1]).sum()
+                cost_w = self.net.pairs(fs, wr[:, 0], wr[:, 1]).sum()
+                loss = loss + w * torch.relu(eps + cost_b - cost_w)
+            loss.backward()
+            self.optimiser.step()
+
+
+def learn(
+    demos: list[Demonstration],
+    config: LearnConfig,
+    rng: np.random.Generator,
+    torch_generator: torch.Generator,
+    on_iteration: Callable[[IterationRecord], None] | None = None,
+) -> tuple[Learner, list[IterationRecord]]:
+    learner = Learner(demos, config, rng, torch_generator)
+    history = []
+    for i in range(config.iterations):
+        record = learner.step(i)
+        history.append(record)
+        if on_iteration is not None:
+            on_iteration(record)
+    return learner, history
