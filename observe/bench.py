@@ -1,0 +1,32 @@
+"""`perception_fps`: detection and tracking speed, default resolution, 10 objects, one core."""
+
+from __future__ import annotations
+
+import time
+
+import cv2
+
+from observe.detect import detect_bins
+from observe.track import track
+from world.demonstrator import run_demonstration
+from world.generate import generate_scene
+
+BENCH_TASK = "clean"
+BENCH_OBJECTS = 10
+BENCH_SEED = 0
+QUICK_FRAMES = 150
+
+
+def perception_fps(quick: bool) -> float:
+    """Frames/s of `observe.track.track` (detection included) over a scripted demonstration's
+    frames, rendered beforehand; best of 3 runs (1 when quick, on its first frames)."""
+    cv2.setNumThreads(1)
+    episode = run_demonstration(generate_scene(BENCH_TASK, BENCH_SEED, BENCH_OBJECTS), BENCH_SEED)
+    frames = episode.frames[:QUICK_FRAMES] if quick else episode.frames
+    bins = detect_bins(frames[0], episode.camera)
+    best = 0.0
+    for _ in range(1 if quick else 3):
+        start = time.perf_counter()
+        track(frames, episode.camera, episode.frame_period_s, bins)
+        best = max(best, len(frames) / (time.perf_counter() - start))
+    return best

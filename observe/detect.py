@@ -1,0 +1,424 @@
+"""Detection from pixels only: objects, the agent and the bins, by HSV colour segmentation.
+
+Objects are fully saturated palette colours (value ~230); bins are pale tints (low saturation)
+rimmed with dark shades (low value), so one saturation/value box keeps objects only. The hand
+and the pusher are unsaturated greys at values no static surface has. Per object: colour from
+the hue, shape from the fill of its minimum-area rectangle and the white marker, centre from
+the moments of the filled outline (marker included), a ball's angle from its marker, a block's
+from the fourth-order complex moment (a square's outline is only known modulo pi/2).
+Same-colour objects that touch form one blob; it is split at the peaks of its distance
+transform (each peak a seed, pixels to the nearest seed less its radius).
+
+`IncrementalDetector` re-detects only where a frame differs from the previous one, which gives
+exactly the full-frame result at a fraction of the cost when few things move.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import cv2
+import numpy as np
+
+from observe.records import AGENT, BinObservation, Blob, Detection, FrameDetections
+from world.camera import CameraModel
+from world.errors import ImitateError
+from world.spec import COLOURS
+
+OBJ_LO = np.array([0, 130, 140], np.uint8)  # saturated and bright: objects only
+OBJ_HI = np.array([180, 255, 255], np.uint8)
+HAND_LO = np.array([0, 0, 105], np.uint8)  # palm (175) and fingers (120), unsaturated
+HAND_HI = np.array([180, 45, 200], np.uint8)
+PALM_LO = np.array([0, 0, 150], np.uint8)
+PUSHER_LO = np.array([0, 0, 0], np.uint8)  # body (55, 55, 60) and wheels (20)
+PUSHER_HI = np.array([180, 70, 70], np.uint8)
+WHITE_LO = np.array([0, 0, 246], np.uint8)  # a ball's marker: not the object's outline
+WHITE_HI = np.array([180, 40, 255], np.uint8)
+PALE_LO = np.array([0, 35, 200], np.uint8)  # bin fill: pale tint of a palette colour
+PALE_HI = np.array([180, 110, 255], np.uint8)
+MIN_OBJECT_AREA_PX = 8
+MIN_AGENT_AREA_PX = 60
+ROI_MARGIN_PX = 2
+# OpenCV hue 0..179: red 0, yellow 30, green 60, cyan 90, blue 120, magenta 150.
+HUE_CLASS = ((np.arange(256) + 15) // 30 % 6).astype(np.intp)
+SINGLE_MAX_ASPECT = 1.25
+SINGLE_MIN_FILL = 0.70
+BLOCK_MIN_SQUARENESS = 0.008
+SPLIT_MIN_PEAK_RATIO = 0.45
+SPLIT_ITERATIONS = 6
+
+
+def _rgb(rgb: np.ndarray) -> np.ndarray:
+    if not (isinstance(rgb, np.ndarray) and rgb.ndim == 3 and rgb.shape[2] == 3
+            and rgb.dtype == np.uint8):
+        raise ImitateError(
+            f"a frame must be an (H, W, 3) uint8 RGB array, got "
+            f"{getattr(rgb, 'shape', None)} {getattr(rgb, 'dtype', type(rgb).__name__)}"
+        )
+    return rgb
+
+
+def _wrap_quarter(angle_rad: float) -> float:
+    """An angle modulo pi/2, in [-pi/4, pi/4)."""
+    q = 0.5 * math.pi
+    return (angle_rad + 0.25 * math.pi) % q - 0.25 * math.pi
+
+
+def _measure(filled: np.ndarray, obj: np.ndarray, x0: int, y0: int, colour: str,
+             partial: bool, shape: str | None = None) -> Detection:
+    """One object from its filled mask (marker included) and its object-pixel mask (ROI at
+    x0, y0); `shape` when known, else classified. A block's angle and its squareness come
+    from the complex moment sum((z - c)^4), whose argument turns four times as fast as the
+    square."""
+    m = cv2.moments(filled, True)
+    area = m["m00"]
+    cx, cy = m["m10"] / area, m["m01"] / area
+    marker = cv2.subtract(filled, obj)
+    mm = cv2.moments(marker, True)
+    has_marker = mm["m00"] >= 2
+    ys, xs = np.nonzero(filled)
+    z = (xs - cx) + 1j * (ys - cy)
+    c40 = complex(np.sum((z * z) ** 2))
+    squareness = abs(c40) / area**3  # 1/60 for a square, 0 for a disc
+    marker_xy = None
+    if shape is None:
+        shape = "ball" if has_marker or squareness < BLOCK_MIN_SQUARENESS else "block"
+    if shape == "ball":
+        size = 2.0 * math.sqrt(area / math.pi)
+        if has_marker:
+            mx, my = mm["m10"] / mm["m00"], mm["m01"] / mm["m00"]
+            angle = math.atan2(-(my - cy), mx - cx)
+            marker_xy = (mx + x0, my + y0)
+        else:
+            angle = math.nan
+    else:
+        size = math.sqrt(area)
+        angle = math.nan if partial else _wrap_quarter(
+            -(math.atan2(c40.imag, c40.real) - math.pi) / 4.0
+        )
+    bx, by, bw, bh = cv2.boundingRect(filled)
+    return Detection(colour, shape, (cx + x0, cy + y0), angle, size, area,
+                     (bx + x0, by + y0, bw, bh), partial, marker_xy)
+
+
+def _split(filled: np.ndarray, obj: np.ndarray, x0: int, y0: int, colour: str,
+           partial: bool) -> list[Detection]:
+    """Split a blob of touching same-colour objects at its distance-transform peaks."""
+    dt = cv2.distanceTransform(filled, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    work = dt.copy()
+    yy, xx = np.mgrid[0 : dt.shape[0], 0 : dt.shape[1]]
+    seeds: list[tuple[float, float, float]] = []
+    first = float(dt.max())
+    while True:
+        _, peak, _, (px, py) = cv2.minMaxLoc(work)
+        if peak < max(2.0, SPLIT_MIN_PEAK_RATIO * first):
+            break
+        seeds.append((float(px), float(py), float(peak)))
+        work[(xx - px) ** 2 + (yy - py) ** 2 <= (1.42 * peak + 0.5) ** 2] = 0
+    if len(seeds) < 2:
+        return [_measure(filled, obj, x0, y0, colour, partial)]
+    ys, xs = np.nonzero(filled)
+    s = np.array(seeds)
+    cost = np.hypot(xs[:, None] - s[None, :, 0], ys[:, None] - s[None, :, 1]) - s[None, :, 2]
+    owner = np.argmin(cost, axis=1)
+    out = []
+    for k in range(len(seeds)):
+        part = np.zeros_like(filled)
+        part[ys[owner == k], xs[owner == k]] = 255
+        out.append(_measure(part, cv2.bitwise_and(part, obj), x0, y0, colour, partial))
+    return out
+
+
+@dataclass(frozen=True)
+class ShapeSeed:
+    """What a tracker expects of one object in a blob: shape, size (ball diameter or block
+    side), predicted centre and world angle (NaN when unknown)."""
+
+    shape: str
+    size_px: float
+    xy_px: tuple[float, float]
+    angle_rad: float
+
+
+def split_blob(blob: Blob, seeds: Sequence[ShapeSeed]) -> list[Detection]:
+    """Cut a blob into one detection per seed (that keeps some pixels) by alternating: give
+    each pixel to the shape it lies deepest inside (signed distance to a disc, or Chebyshev
+    distance to a square, less its half size), then move each shape to its part's centroid
+    (and turn a square to its part's angle). Shapes do not overlap, so the true poses are a
+    fixed point: a pixel inside one shape is outside every other."""
+    ys, xs = np.nonzero(blob.mask)
+    x, y = xs.astype(np.float64), ys.astype(np.float64)
+    cx = np.array([s.xy_px[0] - blob.x0 for s in seeds])
+    cy = np.array([s.xy_px[1] - blob.y0 for s in seeds])
+    half = np.array([0.5 * s.size_px for s in seeds])
+    phi = np.array([0.0 if not math.isfinite(s.angle_rad) else -s.angle_rad for s in seeds])
+    block = np.array([s.shape == "block" for s in seeds])
+    owner = np.zeros(len(x), np.intp)
+    for _ in range(SPLIT_ITERATIONS):
+        dx, dy = x[:, None] - cx[None], y[:, None] - cy[None]
+        c, s_ = np.cos(phi)[None], np.sin(phi)[None]
+        cheb = np.maximum(np.abs(dx * c + dy * s_), np.abs(dy * c - dx * s_))
+        sd = np.where(block[None], cheb, np.hypot(dx, dy)) - half[None]
+        new_owner = np.argmin(sd, axis=1)
+        if np.array_equal(new_owner, owner):
+            break
+        owner = new_owner
+        for k in range(len(seeds)):
+            sel = owner == k
+            if np.count_nonzero(sel) < MIN_OBJECT_AREA_PX:
+                continue
+            cx[k], cy[k] = x[sel].mean(), y[sel].mean()
+            if block[k]:
+                z = (x[sel] - cx[k]) + 1j * (y[sel] - cy[k])
+                c40 = complex(np.sum((z * z) ** 2))
+                phi[k] = (math.atan2(c40.imag, c40.real) - math.pi) / 4.0
+    out = []
+    for k, seed in enumerate(seeds):
+        part = np.zeros_like(blob.mask)
+        part[ys[owner == k], xs[owner == k]] = 255
+        if cv2.countNonZero(part) < MIN_OBJECT_AREA_PX:
+            continue
+        det = _measure(part, cv2.bitwise_and(part, blob.obj_mask), blob.x0, blob.y0,
+                       blob.colour, False, seed.shape)
+        out.append(replace(det, blob=blob))
+    return out
+
+
+def _merge_fragments(dets: list[Detection]) -> list[Detection]:
+    """Pieces of one object cut apart by the agent's fingers become one partial detection:
+    same colour, both partial, bounding boxes at most 3 px apart."""
+    parts = [d for d in dets if d.partial]
+    if len(parts) < 2:
+        return dets
+    whole = [d for d in dets if not d.partial]
+    merged: list[Detection] = []
+    for d in parts:
+        for i, m in enumerate(merged):
+            (ax, ay, aw, ah), (bx, by, bw, bh) = m.bbox_xywh_px, d.bbox_xywh_px
+            gap = max(bx - (ax + aw), ax - (bx + bw), by - (ay + ah), ay - (by + bh))
+            if m.colour == d.colour and gap <= 3:
+                area = m.area_px + d.area_px
+                xy = tuple((np.array(m.xy_px) * m.area_px + np.array(d.xy_px) * d.area_px)
+                           / area)
+                x0, y0 = min(ax, bx), min(ay, by)
+                x1, y1 = max(ax + aw, bx + bw), max(ay + ah, by + bh)
+                big = m if m.area_px >= d.area_px else d
+                merged[i] = replace(
+                    big, xy_px=xy, area_px=area, bbox_xywh_px=(x0, y0, x1 - x0, y1 - y0),
+                    edge_px=np.concatenate([m.edge_px, d.edge_px]),
+                    marker_xy_px=m.marker_xy_px or d.marker_xy_px,
+                )
+                break
+        else:
+            merged.append(d)
+    return whole + merged
+
+
+def _is_single(contour: np.ndarray, area: float) -> bool:
+    (_, _), (rw, rh), _ = cv2.minAreaRect(contour)
+    a, b = rw + 1.0, rh + 1.0
+    return max(a, b) <= SINGLE_MAX_ASPECT * min(a, b) and area >= SINGLE_MIN_FILL * a * b
+
+
+class Detector:
+    """Per-frame detection. The agent kind ('hand', 'pusher') is fixed at the first frame that
+    shows one; until then both are looked for."""
+
+    def __init__(self) -> None:
+        self.agent_kind: str | None = None
+
+    def detect(self, rgb: np.ndarray) -> FrameDetections:
+        hsv = cv2.cvtColor(_rgb(rgb), cv2.COLOR_RGB2HSV)
+        agent, agent_mask = self._agent(hsv, (0, 0))
+        return FrameDetections(tuple(self.objects_in(hsv, (0, 0), agent_mask)), agent)
+
+    def objects_in(self, hsv: np.ndarray, offset: tuple[int, int],
+                   agent_mask: np.ndarray | None) -> list[Detection]:
+        """Objects in an HSV image (or a region of one at `offset`, in full-frame pixels).
+        `agent_mask` (same size) marks agent pixels, so clipped objects get `partial`."""
+        ox, oy = offset
+        obj = cv2.inRange(hsv, OBJ_LO, OBJ_HI)
+        white = cv2.inRange(hsv, WHITE_LO, WHITE_HI)
+        fg = cv2.bitwise_or(obj, white)  # a marker on a ball's rim must not notch its outline
+        contours, _ = cv2.findContours(fg, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        near_agent = None
+        out: list[Detection] = []
+        for c in contours:
+            x, y, w, h = cv2.boundingRect(c)
+            if w * h < MIN_OBJECT_AREA_PX:
+                continue
+            local = c - (x, y)
+            filled = np.zeros((h, w), np.uint8)
+            cv2.drawContours(filled, [local], -1, 255, -1)
+            sub = cv2.bitwise_and(obj[y : y + h, x : x + w], filled)
+            if cv2.countNonZero(sub) < MIN_OBJECT_AREA_PX:
+                continue
+            partial = False
+            if agent_mask is not None:
+                near = agent_mask[max(0, y - 1) : y + h + 1, max(0, x - 1) : x + w + 1]
+                partial = cv2.countNonZero(near) > 0
+                if partial and near_agent is None:
+                    hidden = cv2.bitwise_or(agent_mask, white)
+                    near_agent = cv2.dilate(hidden, np.ones((3, 3), np.uint8))
+            hue = hsv[y : y + h, x : x + w, 0][sub > 0]
+            counts = np.bincount(HUE_CLASS[hue], minlength=6)
+            order = np.argsort(counts)[::-1]
+            pieces: list[tuple[np.ndarray, np.ndarray, np.ndarray, str]] = []
+            if counts[order[1]] > max(4, 0.05 * counts[order[0]]):
+                classes = HUE_CLASS[hsv[y : y + h, x : x + w, 0]]
+                for k in order:
+                    if counts[k] < MIN_OBJECT_AREA_PX:
+                        break
+                    part = np.where((classes == k) & (sub > 0), 255, 0).astype(np.uint8)
+                    for pc in cv2.findContours(part, cv2.RETR_EXTERNAL,
+                                               cv2.CHAIN_APPROX_NONE)[0]:
+                        pf = np.zeros_like(part)
+                        cv2.drawContours(pf, [pc], -1, 255, -1)
+                        if cv2.countNonZero(pf) >= MIN_OBJECT_AREA_PX:
+                            pieces.append((pf, cv2.bitwise_and(pf, sub), pc, COLOURS[k]))
+            else:
+                pieces.append((filled, sub, local, COLOURS[order[0]]))
+            for pf, ps, pc, colour in pieces:
+                if not partial:
+                    mask = cv2.bitwise_and(pf, fg[y : y + h, x : x + w])
+                    blob = Blob(colour, mask, ps, x + ox, y + oy, pc + (x + ox, y + oy),
+                                float(cv2.countNonZero(mask)))
+                    out.extend(replace(d, blob=blob) for d in
+                               self._one_or_many(pf, ps, x + ox, y + oy, colour, pc))
+                    continue
+                det = _measure(pf, ps, x + ox, y + oy, colour, True)
+                pts = pc.reshape(-1, 2) + (x, y)
+                keep = near_agent[pts[:, 1], pts[:, 0]] == 0
+                keep &= (pts[:, 0] > 0) & (pts[:, 1] > 0)
+                keep &= (pts[:, 0] < obj.shape[1] - 1) & (pts[:, 1] < obj.shape[0] - 1)
+                edge = (pts[keep] + (ox, oy)).astype(np.float64)
+                out.append(replace(det, edge_px=edge))
+        return _merge_fragments(out)
+
+    def _one_or_many(self, filled, sub, x0, y0, colour, contour) -> list[Detection]:
+        if _is_single(contour, cv2.countNonZero(filled)):
+            return [_measure(filled, sub, x0, y0, colour, False)]
+        return _split(filled, sub, x0, y0, colour, False)
+
+    def _agent(self, hsv: np.ndarray, offset: tuple[int, int]
+               ) -> tuple[Detection | None, np.ndarray | None]:
+        """The largest hand- or pusher-coloured blob, its centre (the palm's for the hand)."""
+        best: tuple[float, str, np.ndarray, np.ndarray] | None = None
+        kinds = (self.agent_kind,) if self.agent_kind else ("hand", "pusher")
+        masks = {}
+        for kind in kinds:
+            lo, hi = (HAND_LO, HAND_HI) if kind == "hand" else (PUSHER_LO, PUSHER_HI)
+            mask = cv2.inRange(hsv, lo, hi)
+            masks[kind] = mask
+            for c in cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0]:
+                a = cv2.contourArea(c)
+                if a >= MIN_AGENT_AREA_PX and (best is None or a > best[0]):
+                    best = (a, kind, c, mask)
+        if best is None:
+            mask = masks[kinds[0]] if len(kinds) == 1 else None
+            return None, mask
+        _, kind, c, mask = best
+        self.agent_kind = kind
+        x, y, w, h = cv2.boundingRect(c)
+        roi = hsv[y : y + h, x : x + w]
+        core = cv2.inRange(roi, PALM_LO, HAND_HI) if kind == "hand" else mask[y : y + h, x : x + w]
+        m = cv2.moments(core, True)
+        if m["m00"] == 0:
+            m = cv2.moments(mask[y : y + h, x : x + w], True)
+        ox, oy = offset
+        xy = (m["m10"] / m["m00"] + x + ox, m["m01"] / m["m00"] + y + oy)
+        det = Detection(kind, AGENT, xy, math.nan, float(max(w, h)), float(m["m00"]),
+                        (x + ox, y + oy, w, h), False)
+        return det, mask
+
+
+def detect_frame(rgb: np.ndarray, camera: CameraModel | None = None,
+                 bins: tuple[BinObservation, ...] = ()) -> FrameDetections:
+    """Objects and the agent in one RGB frame (pixels only; camera and bins are not needed to
+    find them and are accepted for a uniform stage signature)."""
+    return Detector().detect(rgb)
+
+
+def detect_bins(rgb: np.ndarray, camera: CameraModel) -> tuple[BinObservation, ...]:
+    """Bins in a frame (the first one): pale-tinted pits, left to right. The floor surface is
+    the top row of the pale fill; the interior spans the pale columns."""
+    hsv = cv2.cvtColor(_rgb(rgb), cv2.COLOR_RGB2HSV)
+    pale = cv2.inRange(hsv, PALE_LO, PALE_HI)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(pale, connectivity=4)
+    found = []
+    for k in range(1, n):
+        x, y, w, h, area = (int(v) for v in stats[k])
+        if area < 100 or w < 5 or h < 5:
+            continue
+        hue = hsv[..., 0][labels == k]
+        colour = COLOURS[int(np.argmax(np.bincount(HUE_CLASS[hue], minlength=6)))]
+        left_px, right_px = float(x), float(x + w - 1)
+        top_px, bottom_px = float(y) - 0.5, float(y + h - 1)
+        left_m = float(camera.to_m(np.array([left_px - 0.5, 0.0]))[0])
+        right_m = float(camera.to_m(np.array([right_px + 0.5, 0.0]))[0])
+        floor_y_m = float(camera.to_m(np.array([0.0, top_px]))[1])
+        bottom_y_m = float(camera.to_m(np.array([0.0, bottom_px + 0.5]))[1])
+        found.append(BinObservation(colour, left_px, right_px, top_px, bottom_px, left_m,
+                                    right_m, floor_y_m, bottom_y_m))
+    return tuple(sorted(found, key=lambda b: b.left_px))
+
+
+class IncrementalDetector(Detector):
+    """Full-frame detection that only re-examines the part of a frame that changed.
+
+    The changed pixels' bounding box (with a 2 px margin) is grown by every previous
+    detection it overlaps, plus the margin, to a fixed point, so an object either lies wholly
+    inside the re-examined region or wholly outside it, unchanged; the result equals
+    `Detector.detect`'s. Noisy frames change everywhere and fall back to the full frame.
+    """
+
+    def __init__(self, full_frac: float = 0.5) -> None:
+        super().__init__()
+        self.full_frac = full_frac
+        self.prev: np.ndarray | None = None
+        self.last: FrameDetections | None = None
+
+    def detect(self, rgb: np.ndarray) -> FrameDetections:
+        rgb = _rgb(rgb)
+        prev, last = self.prev, self.last
+        self.prev = rgb
+        if prev is None or last is None or prev.shape != rgb.shape:
+            self.last = super().detect(rgb)
+            return self.last
+        h, w = rgb.shape[:2]
+        diff = cv2.absdiff(rgb.reshape(h, -1), prev.reshape(h, -1))
+        x, y, bw, bh = cv2.boundingRect(diff)
+        if bw == 0:
+            return last
+        m = ROI_MARGIN_PX
+        x0, x1, y0, y1 = x // 3 - m, (x + bw - 1) // 3 + 1 + m, y - m, y + bh + m
+        boxes = [d.bbox_xywh_px for d in last.objects]
+        if last.agent is not None:
+            boxes.append(last.agent.bbox_xywh_px)
+        inside = [False] * len(boxes)
+        grown = True
+        while grown:
+            grown = False
+            for i, (bx, by, bw_, bh_) in enumerate(boxes):
+                if not inside[i] and bx < x1 and bx + bw_ > x0 and by < y1 and by + bh_ > y0:
+                    inside[i] = grown = True
+                    x0, y0 = min(x0, bx - m), min(y0, by - m)
+                    x1, y1 = max(x1, bx + bw_ + m), max(y1, by + bh_ + m)
+        x0, y0, x1, y1 = max(0, x0), max(0, y0), min(w, x1), min(h, y1)
+        if (x1 - x0) * (y1 - y0) > self.full_frac * w * h:
+            self.last = super().detect(rgb)
+            return self.last
+        hsv = cv2.cvtColor(rgb[y0:y1, x0:x1], cv2.COLOR_RGB2HSV)
+        keep_agent = last.agent is not None and not inside[-1]
+        if keep_agent:
+            agent = last.agent
+            lo, hi = (HAND_LO, HAND_HI) if self.agent_kind == "hand" else (PUSHER_LO, PUSHER_HI)
+            mask = cv2.inRange(hsv, lo, hi)
+        else:
+            agent, mask = self._agent(hsv, (x0, y0))
+        kept = [d for d, ins in zip(last.objects, inside, strict=False) if not ins]
+        found = self.objects_in(hsv, (x0, y0), mask)
+        self.last = FrameDetections(tuple(kept + found), agent)
+        return self.last

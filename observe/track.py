@@ -1,0 +1,384 @@
+"""Multi-object tracking with persistent ids: frames (or detections) -> `Tracks`.
+
+Association is a Hungarian assignment (`scipy.optimize.linear_sum_assignment`) of detections to
+tracks, gated by colour, shape and distance to a constant-velocity prediction. The world has a
+fixed set of objects, so a track never dies: one hidden under the hand is predicted to move
+with the hand (the only occluder), and a detection nobody claims is first given to an unclaimed
+track of its colour and shape (re-identification) before it may start a new track.
+
+Objects clipped by the hand are measured by fitting the track's known size to the outline
+points that border the background (not the hand): a circle for balls, a square for blocks.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field, replace
+from itertools import combinations
+
+import cv2
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from observe.detect import IncrementalDetector, ShapeSeed, detect_bins, split_blob
+from observe.records import BinObservation, Blob, Detection, FrameDetections, Tracks
+from world.camera import CameraModel
+from world.errors import ImitateError
+
+INVALID = 1e9
+SIZE_SAMPLES = 31
+BLOB_MARGIN_FRAC = 0.25  # a track predicted this far outside a blob (times its size) ...
+BLOB_MARGIN_PX = 2.0  # ... plus this may still be in it
+BLOB_OUTSIDE_COST = 0.02  # area-error equivalent of taking a track predicted outside
+BLOB_MAX_AREA_ERR = 0.3
+
+
+@dataclass(frozen=True)
+class TrackConfig:
+    """Gates in pixels: `gate_px + gate_size_frac * size + gate_speed_frac * speed`, growing
+    by `gate_growth_px` per missed frame (capped at `max_growth_frames`). A detection whose
+    shape class differs from the track's costs `shape_penalty_px` more (shape is the least
+    reliable cue: a tilted block in flight can look round for a frame)."""
+
+    gate_px: float = 6.0
+    gate_size_frac: float = 0.6
+    gate_speed_frac: float = 1.0
+    gate_growth_px: float = 3.0
+    max_growth_frames: int = 10
+    shape_penalty_px: float = 8.0
+
+    def validate(self) -> TrackConfig:
+        for name in ("gate_px", "gate_size_frac", "gate_speed_frac", "gate_growth_px",
+                     "shape_penalty_px"):
+            if not getattr(self, name) >= 0:
+                raise ImitateError(f"TrackConfig.{name}={getattr(self, name)!r} must be >= 0")
+        if self.max_growth_frames < 0:
+            raise ImitateError("TrackConfig.max_growth_frames must be >= 0")
+        return self
+
+
+@dataclass
+class _Track:
+    """Mutable tracker state of one object (plain floats: K is small, numpy calls cost more)."""
+
+    colour: str
+    shape: str
+    x: float
+    y: float
+    last_frame: int
+    vx: float = 0.0
+    vy: float = 0.0
+    sizes: list[float] = field(default_factory=list)
+    size: float = 0.0
+    angle: float = math.nan
+    carry_offset: tuple[float, float] | None = None
+    rows: dict[int, tuple[float, float, float, bool]] = field(default_factory=dict)
+
+    def add_size(self, size_px: float) -> None:
+        """The median of the first `SIZE_SAMPLES` clean measurements."""
+        if len(self.sizes) < SIZE_SAMPLES:
+            self.sizes.append(size_px)
+            self.size = float(np.median(self.sizes))
+
+
+def fit_circle(points: np.ndarray) -> tuple[np.ndarray, float] | None:
+    """Least-squares circle (Kasa) through (N, 2) points: centre and radius, or None."""
+    if len(points) < 6:
+        return None
+    x, y = points[:, 0], points[:, 1]
+    a = np.column_stack([x, y, np.ones_like(x)])
+    sol, *_ = np.linalg.lstsq(a, x * x + y * y, rcond=None)
+    cx, cy = 0.5 * sol[0], 0.5 * sol[1]
+    r2 = sol[2] + cx * cx + cy * cy
+    if r2 <= 0:
+        return None
+    return np.array([cx, cy]), math.sqrt(r2)
+
+
+def fit_square(points: np.ndarray, side_px: float, angle_rad: float) -> np.ndarray | None:
+    """Centre of a square of known side and world angle from outline points on some of its
+    edges: per axis, the midpoint of two seen edges, or one seen edge less half a side."""
+    if len(points) < 4:
+        return None
+    phi = -angle_rad  # image angle
+    c, s = math.cos(phi), math.sin(phi)
+    rot = np.array([[c, s], [-s, c]])
+    local = points @ rot.T
+    half = 0.5 * (side_px - 1.0)
+    need = max(2, int(0.25 * side_px))
+    centre = np.empty(2)
+    for d in range(2):
+        q = local[:, d]
+        lo, hi = q.min(), q.max()
+        lo_seen = np.count_nonzero(q <= lo + 0.75) >= need
+        hi_seen = np.count_nonzero(q >= hi - 0.75) >= need
+        if lo_seen and hi_seen and hi - lo > half:
+            centre[d] = 0.5 * (lo + hi)
+        elif hi_seen:
+            centre[d] = hi - half
+        elif lo_seen:
+            centre[d] = lo + half
+        else:
+            return None
+    return centre @ rot
+
+
+def refine_partial(det: Detection, shape: str, size_px: float, angle_rad: float
+                   ) -> Detection:
+    """Re-measure a detection clipped by the agent with the track's known shape and size."""
+    if det.edge_px is None or size_px <= 0:
+        return det
+    centre = None
+    if shape == "ball":
+        fit = fit_circle(det.edge_px)
+        if fit is not None and abs(2.0 * fit[1] + 1.0 - size_px) < 0.25 * size_px:
+            centre = fit[0]
+    elif math.isfinite(angle_rad):
+        centre = fit_square(det.edge_px, size_px, angle_rad)
+    if centre is None:
+        return replace(det, shape=shape)
+    angle = det.angle_rad
+    if shape == "ball" and det.marker_xy_px is not None:
+        mx, my = det.marker_xy_px
+        angle = math.atan2(-(my - centre[1]), mx - centre[0])
+    return replace(det, shape=shape, xy_px=(float(centre[0]), float(centre[1])),
+                   angle_rad=angle)
+
+
+class Tracker:
+    """Frame-by-frame association; `finish` turns the state into a `Tracks` record."""
+
+    def __init__(self, camera: CameraModel, bins: tuple[BinObservation, ...],
+                 frame_period_s: float, config: TrackConfig | None = None):
+        if not frame_period_s > 0:
+            raise ImitateError(f"frame_period_s={frame_period_s!r} must be positive, e.g. 1/30")
+        self.camera = camera
+        self.bins = bins
+        self.frame_period_s = float(frame_period_s)
+        self.cfg = (config or TrackConfig()).validate()
+        self.tracks: list[_Track] = []
+        self.agent_rows: list[tuple[float, float]] = []
+        self.agent_kind = "none"
+        self.frame = 0
+        self._last_dets: FrameDetections | None = None
+        self._last_matched: dict[int, Detection] = {}
+        self._split_cache: dict[int, tuple[Blob, tuple[int, ...], tuple[Detection, ...]]] = {}
+
+    def _predict(self, tr: _Track, agent: tuple[float, float] | None) -> tuple[float, float]:
+        gap = self.frame - tr.last_frame
+        if gap > 1 and tr.carry_offset is not None and agent is not None:
+            return agent[0] + tr.carry_offset[0], agent[1] + tr.carry_offset[1]
+        g = min(gap, 3)
+        return tr.x + tr.vx * g, tr.y + tr.vy * g
+
+    def _gate(self, tr: _Track) -> float:
+        c = self.cfg
+        missed = min(self.frame - tr.last_frame - 1, c.max_growth_frames)
+        return (c.gate_px + c.gate_size_frac * tr.size
+                + c.gate_speed_frac * math.hypot(tr.vx, tr.vy)
+                + c.gate_growth_px * max(missed, 0))
+
+    def _resplit(self, objs: tuple[Detection, ...], agent: tuple[float, float] | None
+                 ) -> tuple[Detection, ...]:
+        """Re-cut every blob that the tracks predicted inside it explain better than the
+        detector's own cut: the subset of those tracks whose summed known areas best match the
+        blob's area says how many objects it holds, and their predicted poses seed the cut."""
+        blobs: dict[int, list[int]] = {}
+        for j, d in enumerate(objs):
+            if d.blob is not None:
+                blobs.setdefault(id(d.blob), []).append(j)
+        if not blobs or not self.tracks:
+            return objs
+        cache, self._split_cache = self._split_cache, {}
+        taken: set[int] = set()
+        out: list[Detection] = [d for d in objs if d.blob is None]
+        for members in blobs.values():
+            blob = objs[members[0]].blob
+            chosen = self._tracks_in(blob, agent, taken)
+            old = cache.get(id(blob))
+            if old is not None and old[0] is blob and old[1] == chosen:
+                parts = old[2]
+            elif len(chosen) >= 2:
+                seeds = [ShapeSeed(self.tracks[i].shape, self.tracks[i].size,
+                                   self._predict(self.tracks[i], agent), self.tracks[i].angle)
+                         for i in chosen]
+                parts = tuple(split_blob(blob, seeds))
+            elif len(chosen) == 1 and len(members) > 1:
+                parts = tuple(split_blob(blob, [ShapeSeed(
+                    self.tracks[chosen[0]].shape, self.tracks[chosen[0]].size,
+                    self._predict(self.tracks[chosen[0]], agent), math.nan)]))
+            else:
+                parts = tuple(objs[j] for j in members)
+            taken.update(chosen)
+            self._split_cache[id(blob)] = (blob, chosen, parts)
+            out.extend(parts)
+        return tuple(out)
+
+    def _tracks_in(self, blob: Blob, agent: tuple[float, float] | None, taken: set[int]
+                   ) -> tuple[int, ...]:
+        """Tracks of the blob's colour predicted inside it (or near its outline) whose known
+        areas best add up to the blob's area; () when no subset comes close."""
+        near, depth = [], []
+        for i, tr in enumerate(self.tracks):
+            if i in taken or tr.colour != blob.colour or tr.size <= 0:
+                continue
+            px, py = self._predict(tr, agent)
+            dist = cv2.pointPolygonTest(blob.contour, (float(px), float(py)), True)
+            if dist >= -(BLOB_MARGIN_FRAC * tr.size + BLOB_MARGIN_PX):
+                near.append(i)
+                depth.append(dist)
+        if not near:
+            return ()
+        areas = [self.tracks[i].size ** 2 * (math.pi / 4 if self.tracks[i].shape == "ball"
+                                             else 1.0) for i in near]
+        best, best_cost = (), math.inf
+        for n in range(1, len(near) + 1):
+            for subset in combinations(range(len(near)), n):
+                err = abs(blob.area_px - sum(areas[a] for a in subset)) / blob.area_px
+                inside = sum(1 for a in subset if depth[a] > 0)
+                cost = err + BLOB_OUTSIDE_COST * (n - inside)
+                if cost < best_cost:
+                    best, best_cost = tuple(near[a] for a in subset), cost
+        return best if best_cost < BLOB_MAX_AREA_ERR else ()
+
+    def _associate(self, objs: tuple[Detection, ...], agent: tuple[float, float] | None
+                   ) -> dict[int, Detection]:
+        """Hungarian assignment within the gates, then re-identification, then new tracks."""
+        objs = self._resplit(objs, agent)
+        tracks = self.tracks
+        matched: dict[int, Detection] = {}
+        used: set[int] = set()
+        if tracks and objs:
+            penalty = self.cfg.shape_penalty_px
+            cost = []
+            for tr in tracks:
+                px, py = self._predict(tr, agent)
+                gate = self._gate(tr)
+                row = []
+                for d in objs:
+                    dist = math.hypot(d.xy_px[0] - px, d.xy_px[1] - py)
+                    if dist >= gate or d.colour != tr.colour:
+                        row.append(INVALID)
+                    else:
+                        row.append(dist + (penalty if not d.partial and d.shape != tr.shape
+                                           else 0.0))
+                cost.append(row)
+            c = np.array(cost)
+            for i, j in zip(*linear_sum_assignment(c), strict=True):
+                if c[i, j] < INVALID:
+                    matched[int(i)] = objs[j]
+                    used.add(int(j))
+        for j, d in enumerate(objs):
+            if j in used or d.partial:
+                continue
+            free = [i for i, tr in enumerate(tracks) if i not in matched and tr.colour == d.colour]
+            if free:
+                i = min(free, key=lambda i: math.hypot(tracks[i].x - d.xy_px[0],
+                                                       tracks[i].y - d.xy_px[1]))
+            else:
+                tracks.append(_Track(d.colour, d.shape, d.xy_px[0], d.xy_px[1], self.frame))
+                i = len(tracks) - 1
+            matched[i] = d
+        return matched
+
+    def update(self, dets: FrameDetections) -> None:
+        agent = None if dets.agent is None else dets.agent.xy_px
+        if dets.agent is not None:
+            self.agent_kind = dets.agent.colour
+        prev_agent = self.agent_rows[-1] if self.agent_rows else None
+        self.agent_rows.append((math.nan, math.nan) if agent is None else agent)
+        if dets is self._last_dets:
+            matched = {i: d for i, d in self._last_matched.items()}
+        else:
+            matched = self._associate(dets.objects, agent)
+        self._last_dets, self._last_matched = dets, matched
+        for i, tr in enumerate(self.tracks):
+            d = matched.get(i)
+            if d is None:
+                if tr.last_frame == self.frame - 1:
+                    near = (prev_agent is not None and math.isfinite(prev_agent[0])
+                            and math.hypot(tr.x - prev_agent[0], tr.y - prev_agent[1])
+                            < tr.size + 20.0)
+                    tr.carry_offset = ((tr.x - prev_agent[0], tr.y - prev_agent[1]) if near
+                                       else None)
+                continue
+            if d.partial:
+                d = refine_partial(d, tr.shape, tr.size, tr.angle)
+            elif d.blob is None or d.area_px >= d.blob.area_px - 0.5:
+                tr.add_size(d.size_px)
+            x, y = d.xy_px
+            gap = self.frame - tr.last_frame
+            if gap > 0:
+                tr.vx, tr.vy = (x - tr.x) / gap, (y - tr.y) / gap
+            tr.x, tr.y, tr.last_frame = x, y, self.frame
+            if math.isfinite(d.angle_rad):
+                tr.angle = d.angle_rad
+            tr.carry_offset = None
+            tr.rows[self.frame] = (x, y, d.angle_rad, d.partial)
+        self.frame += 1
+
+    def finish(self) -> Tracks:
+        t_n, k_n = self.frame, len(self.tracks)
+        xy = np.full((t_n, k_n, 2), np.nan)
+        angle = np.full((t_n, k_n), np.nan)
+        partial = np.zeros((t_n, k_n), bool)
+        for k, tr in enumerate(self.tracks):
+            for t, (x, y, a, p) in tr.rows.items():
+                xy[t, k] = (x, y)
+                angle[t, k] = a
+                partial[t, k] = p
+        visible = np.isfinite(xy[..., 0])
+        in_bin = np.full((t_n, k_n), -1, np.int8)
+        last = _forward_fill(xy)
+        for b_i, b in enumerate(self.bins):
+            in_bin[b.contains_px(last)] = b_i
+        return Tracks(
+            track_ids=tuple(range(k_n)),
+            colour=tuple(tr.colour for tr in self.tracks),
+            shape=tuple(tr.shape for tr in self.tracks),
+            size_px=np.array([tr.size for tr in self.tracks], dtype=np.float64),
+            xy_px=xy,
+            angle_rad=angle,
+            visible=visible,
+            partial=partial,
+            in_bin=in_bin,
+            agent=self.agent_kind,
+            agent_xy_px=np.array(self.agent_rows, dtype=np.float64).reshape(t_n, 2),
+            frame_period_s=self.frame_period_s,
+            camera=self.camera,
+            bins=self.bins,
+        )
+
+
+def _forward_fill(xy: np.ndarray) -> np.ndarray:
+    """(T, K, 2): each NaN row replaced by the last observed position (NaN before the first)."""
+    ok = np.isfinite(xy[..., 0])
+    idx = np.where(ok, np.arange(len(xy))[:, None], 0)
+    np.maximum.accumulate(idx, axis=0, out=idx)
+    out = np.take_along_axis(xy, idx[..., None], axis=0)
+    out[~np.maximum.accumulate(ok, axis=0)] = np.nan
+    return out
+
+
+def track(source: np.ndarray | Sequence[FrameDetections] | Iterable[FrameDetections],
+          camera: CameraModel, frame_period_s: float,
+          bins: tuple[BinObservation, ...] | None = None,
+          config: TrackConfig | None = None) -> Tracks:
+    """Track objects through frames (T, H, W, 3) uint8 RGB, or through per-frame detections.
+    Bins are found in the first frame when not given."""
+    if isinstance(source, np.ndarray):
+        if source.ndim != 4 or source.shape[0] == 0:
+            raise ImitateError(
+                f"frames must be a non-empty (T, H, W, 3) uint8 array, got shape {source.shape}"
+            )
+        if bins is None:
+            bins = detect_bins(source[0], camera)
+        detector = IncrementalDetector()
+        source = (detector.detect(f) for f in source)
+    tracker = Tracker(camera, bins or (), frame_period_s, config)
+    for dets in source:
+        tracker.update(dets)
+    if tracker.frame == 0:
+        raise ImitateError("no frames to track; the input holds no frames")
+    return tracker.finish()

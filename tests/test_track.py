@@ -1,0 +1,142 @@
+"""Tracking through carrying, occlusion and into bins; fitting; the CLEAR-MOT/IDF1 scores."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from observe.metrics import tracking_scores
+from observe.track import fit_circle, fit_square, track
+from world.controllers import hand_to, hand_wait
+from world.episode import run_episode
+from world.errors import ImitateError
+from world.spec import BinSpec, HandSpec, ObjectSpec, SceneSpec
+
+
+def _carry_script(physics, rng):
+    """Pick up the first object, carry it over the first bin, drop it."""
+    spec = physics.spec
+    obj = spec.objects[0]
+    x, y = physics.xy_m[0]
+    yield from hand_to(physics, x, 1.9, 1.2)
+    yield from hand_to(physics, x, y + obj.radius_m + 0.6 * spec.hand.radius_m, 0.6)
+    physics.grasp(0)
+    yield from hand_to(physics, x, 1.9, 0.8)
+    yield from hand_to(physics, spec.bins[0].x_m, 1.9, 1.2)
+    yield from hand_to(physics, spec.bins[0].x_m, 1.3, 0.6)
+    physics.release()
+    yield from hand_wait(physics, 0.3)
+    yield from hand_to(physics, 3.5, 2.0, 1.2)
+
+
+@pytest.fixture(scope="module")
+def episode():
+    spec = SceneSpec(
+        "clean",
+        (BinSpec("b_red", "red", 1.0),),
+        (
+            ObjectSpec("ball", "ball", "green", 2.0, 0.88),
+            ObjectSpec("twin", "ball", "green", 2.6, 0.88),
+            ObjectSpec("block", "block", "green", 3.0, 0.88, size_m=0.14),
+            ObjectSpec("other", "block", "blue", 0.5, 0.88),
+        ),
+        hand=HandSpec(x_m=2.5, y_m=2.0),
+    ).validate()
+    return run_episode(spec, "hand", _carry_script, seed=3)
+
+
+def test_one_track_per_object_kept_through_the_carry_and_into_the_bin(episode):
+    tracks = track(episode.frames, episode.camera, episode.frame_period_s)
+    assert tracks.n_tracks == 4
+    assert sorted(zip(tracks.colour, tracks.shape, strict=True)) == sorted(
+        zip(episode.truth.colours, episode.truth.shapes, strict=True))
+    uv = episode.camera.to_px(episode.truth.xy_m)
+    first = np.argmin(np.linalg.norm(tracks.xy_px[0][:, None] - uv[0][None], axis=2), axis=1)
+    carried = int(np.flatnonzero(first == 0)[0])
+    seen = tracks.visible[:, carried] & episode.truth.visible()[:, 0]
+    err = np.linalg.norm(tracks.xy_px[seen, carried] - uv[seen, 0], axis=1)
+    assert err.max() < 3.0 and err.mean() < 0.5
+    assert episode.truth.grasped[:, 0].sum() > 20
+    assert tracks.in_bin[-1, carried] == 0
+    assert (tracks.in_bin[-1, np.arange(4) != carried] == -1).all()
+    assert tracks.bins[0].colour == "red"
+    assert np.isfinite(tracks.agent_xy_px).all(axis=1).mean() > 0.9
+    assert tracks.size_px[carried] == pytest.approx(16.0, abs=1.0)
+
+
+def test_scores_of_perception_on_this_episode(episode):
+    tracks = track(episode.frames, episode.camera, episode.frame_period_s)
+    s = tracking_scores(tracks, episode.truth, episode.camera)
+    assert s.mota >= 0.99 and s.idf1 >= 0.99
+    assert s.id_switches == 0
+    assert s.position_error_px < 0.5
+
+
+def _truth_tracks(episode):
+    """Tracks made from the truth itself, for checking the scores."""
+    tracks = track(episode.frames[:1], episode.camera, episode.frame_period_s)
+    uv = episode.camera.to_px(episode.truth.xy_m)
+    vis = episode.truth.visible()
+    xy = np.where(vis[..., None], uv, np.nan)
+    n = uv.shape[1]
+    return replace(
+        tracks, track_ids=tuple(range(n)), colour=episode.truth.colours,
+        shape=episode.truth.shapes, size_px=np.ones(n), xy_px=xy,
+        angle_rad=np.where(vis, episode.truth.angle_rad, np.nan), visible=vis,
+        partial=np.zeros_like(vis), in_bin=episode.truth.bin_index.copy(),
+        agent_xy_px=np.full((len(uv), 2), np.nan),
+    )
+
+
+def test_perfect_tracks_score_one_and_a_swap_counts_two_switches(episode):
+    perfect = _truth_tracks(episode)
+    s = tracking_scores(perfect, episode.truth, episode.camera)
+    assert (s.mota, s.idf1, s.id_switches, s.misses, s.false_positives) == (1.0, 1.0, 0, 0, 0)
+    assert s.position_error_px == pytest.approx(0.0, abs=1e-9)
+    half = perfect.n_frames // 2
+    xy = perfect.xy_px.copy()
+    xy[half:, [1, 2]] = xy[half:, [2, 1]]
+    vis = perfect.visible.copy()
+    vis[half:, [1, 2]] = vis[half:, [2, 1]]
+    swapped = replace(perfect, xy_px=xy, visible=vis)
+    s = tracking_scores(swapped, episode.truth, episode.camera)
+    assert s.id_switches == 2
+    assert s.idf1 < 0.9
+    dropped = perfect.xy_px.copy()
+    dropped[:, 3] = np.nan
+    s = tracking_scores(replace(perfect, xy_px=dropped, visible=np.isfinite(dropped[..., 0])),
+                        episode.truth, episode.camera)
+    assert s.misses == int(episode.truth.visible()[:, 3].sum())
+    assert s.mota == pytest.approx(0.75, abs=0.05)
+
+
+def test_scores_need_the_same_frames(episode):
+    tracks = track(episode.frames[:5], episode.camera, episode.frame_period_s)
+    with pytest.raises(ImitateError, match="frames"):
+        tracking_scores(tracks, episode.truth, episode.camera)
+
+
+def test_fits_recover_centres_from_part_of_an_outline():
+    rng = np.random.default_rng(0)
+    a = rng.uniform(-0.3 * math.pi, 1.2 * math.pi, 60)
+    pts = np.column_stack([50.2 + 7.5 * np.cos(a), 30.7 + 7.5 * np.sin(a)])
+    centre, r = fit_circle(pts)
+    assert np.allclose(centre, [50.2, 30.7], atol=1e-6) and r == pytest.approx(7.5)
+    side, half = 15.0, 7.0
+    s = np.linspace(-half, half, 15)
+    bottom = np.column_stack([s, np.full_like(s, half)])
+    left = np.column_stack([np.full(8, -half), np.linspace(0, half, 8)])
+    right = left * [-1, 1]
+    square = np.concatenate([bottom, left, right]) + [20.0, 40.0]
+    assert np.allclose(fit_square(square, side, 0.0), [20.0, 40.0], atol=1e-9)
+    assert fit_square(square[:3], side, 0.0) is None
+
+
+def test_empty_input_is_an_error(episode):
+    with pytest.raises(ImitateError, match="frames"):
+        track(episode.frames[:0], episode.camera, episode.frame_period_s)
+    with pytest.raises(ImitateError, match="frame_period_s"):
+        track(episode.frames[:2], episode.camera, 0.0)
