@@ -1,0 +1,512 @@
+"""Event-driven fluents (thesis ch. 4): each track cut into behaviour segments.
+
+Perception fills the same `world.vocabulary.KinematicFacts` that ground truth fills, but from
+kinematics alone, and labels every frame with the same `label_of`:
+
+- contact: the position's second difference departs from free flight (-g dt^2) at this frame
+  and the previous one, and so does a wider (3-frame) one that averages pixel noise away; an
+  impact counts as contact, the two frames before it do not (they carry its kink).
+- impact: a kink in the trajectory (velocity change beyond free flight) where the object's own
+  approach speed along the kink's normal exceeds `IMPACT_SPEED_MPS`.
+- carried: the hand stays within reach and the hand-to-object offset holds still (looser while
+  the hand clips the object), over a run in which the hand travels; the run starts where the
+  hand last came to rest before lifting (a grasp needs a still hand).
+- pushed: the object touches the pusher's known body outline.
+- falling / bouncing: the truth's state machine (bouncing from an impact until the object has
+  been in contact with |vy| < `SETTLE_VY_MPS` for `SETTLE_FRAMES`); falling needs speed above
+  `REST_SPEED_MPS`. While the hand clips an object its position is biased, so contact is
+  assumed before a grasp and not just after a release.
+- in_bin: the centre lies in a bin's pit, below the floor line.
+- speed and spin for resting / rolling / sliding: the smaller of the backward and forward
+  steps (a one-frame jump is not motion), median-filtered.
+
+Labels are cleaned (runs shorter than `min_segment_frames` merge into their neighbour) and cut
+into segments; a state (feature values) sits at each change point, so n behaviours give n + 1
+states.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import binary_closing, binary_dilation, median_filter
+from scipy.optimize import linear_sum_assignment
+
+from observe.fluents import Fluents, finite_runs
+from world.errors import ImitateError
+from world.vocabulary import (
+    IMPACT_SPEED_MPS,
+    REST_SPEED_MPS,
+    SETTLE_FRAMES,
+    SETTLE_VY_MPS,
+    Behaviour,
+    KinematicFacts,
+    label_of,
+)
+
+STATE_FEATURES = ("x_m", "y_m", "angle_rad", "vx_mps", "vy_mps", "omega_radps", "bin", "time_s")
+
+
+@dataclass(frozen=True)
+class SegmentConfig:
+    """Thresholds for reading contacts, impacts and grasps off trajectories.
+
+    The pusher's body size is the robot's own, known to it. Only a hand carries and only a
+    pusher pushes (the fluents say which agent the frames show).
+    """
+
+    gravity_mps2: float = 9.81
+    free_tol_mps2: float = 4.5
+    kink_mps: float = 0.45
+    hand_reach_m: float = 0.22
+    carry_tol_m: float = 0.002
+    carry_tol_partial_m: float = 0.008
+    rate_median_frames: int = 5
+    carry_gap_frames: int = 3
+    hand_still_m: float = 0.0015
+    carry_lift_m: float = 0.02
+    free_span_frames: int = 3
+    release_frames: int = 10
+    carry_travel_m: float = 0.05
+    pusher_half_width_m: float = 0.4
+    pusher_height_m: float = 0.2
+    contact_gap_m: float = 0.01
+    min_segment_frames: int = 3
+
+    def validate(self) -> SegmentConfig:
+        for name in ("gravity_mps2", "free_tol_mps2", "kink_mps", "hand_reach_m", "carry_tol_m"):
+            if not getattr(self, name) > 0:
+                raise ImitateError(f"{name}={getattr(self, name)!r} must be positive")
+        if self.min_segment_frames < 1:
+            raise ImitateError(
+                f"min_segment_frames={self.min_segment_frames!r} must be >= 1 (1 keeps all)"
+            )
+        return self
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One behaviour of one track over frames [start_frame, end_frame] (inclusive)."""
+
+    track_id: int
+    label: Behaviour
+    start_frame: int
+    end_frame: int
+
+
+@dataclass(frozen=True)
+class Segments:
+    """Per-frame labels (T, K) of `Behaviour` codes, the segments, and the states.
+
+    `states[k]` is (n_k + 1, len(STATE_FEATURES)) for track k's n_k segments: row i holds the
+    features at segment i's first frame, the last row those at the track's last frame.
+    """
+
+    track_ids: tuple[int, ...]
+    colour: tuple[str, ...]
+    shape: tuple[str, ...]
+    frame_period_s: float
+    labels: np.ndarray  # (T, K) int8
+    segments: tuple[tuple[Segment, ...], ...]  # per track
+    states: tuple[np.ndarray, ...]  # per track (n_k + 1, F)
+    state_frames: tuple[np.ndarray, ...]  # per track (n_k + 1,) frame of each state
+    agent_xy_m: np.ndarray  # (T, 2)
+
+    @property
+    def n_frames(self) -> int:
+        return self.labels.shape[0]
+
+
+@dataclass(frozen=True)
+class FactArrays:
+    """The per-frame facts (T, K) that feed `label_of`, kept for inspection and tests."""
+
+    speed_mps: np.ndarray
+    omega_radps: np.ndarray
+    slip_mps: np.ndarray
+    contact: np.ndarray
+    impact: np.ndarray
+    carried: np.ndarray
+    pushed: np.ndarray
+    falling: np.ndarray
+    bouncing: np.ndarray
+    in_bin: np.ndarray
+    bin_index: np.ndarray
+
+
+def _fill_nan(values: np.ndarray) -> np.ndarray:
+    """Hold the nearest finite sample through NaN runs (time axis 0) so differences stay finite."""
+    out = np.array(values, dtype=np.float64)
+    ok = np.isfinite(out.reshape(len(out), -1)).all(axis=1)
+    if not ok.any():
+        return np.zeros_like(out)
+    idx = np.flatnonzero(ok)
+    pos = np.clip(np.searchsorted(idx, np.arange(len(out))), 0, len(idx) - 1)
+    prev = np.clip(pos - 1, 0, len(idx) - 1)
+    near = np.where(
+        np.abs(idx[pos] - np.arange(len(out))) < np.abs(idx[prev] - np.arange(len(out))),
+        idx[pos],
+        idx[prev],
+    )
+    return out[near]
+
+
+def _second_difference(p: np.ndarray) -> np.ndarray:
+    """Centred second difference of (T, ...) along time; zero at both ends."""
+    a = np.zeros_like(p)
+    a[1:-1] = p[2:] - 2.0 * p[1:-1] + p[:-2]
+    return a
+
+
+def _central_rate(p: np.ndarray, dt: float) -> np.ndarray:
+    return np.gradient(p, dt, axis=0) if len(p) > 1 else np.zeros_like(p)
+
+
+def _calm_rate(p: np.ndarray, dt: float, vector: bool = False) -> np.ndarray:
+    """Rate from whichever of the backward and forward steps is smaller: a one-frame jump
+    (pixel quantisation, an object settling 0.5 mm onto the floor) does not read as motion,
+    while steady motion reads the same either way. `vector`: magnitude of (T, K, 2) steps."""
+    step = np.zeros_like(p)
+    step[1:] = p[1:] - p[:-1]
+    back, fwd = step, np.concatenate([step[1:], step[-1:]], axis=0)
+    if vector:
+        return np.minimum(np.linalg.norm(back, axis=-1), np.linalg.norm(fwd, axis=-1)) / dt
+    return np.where(np.abs(back) < np.abs(fwd), back, fwd) / dt
+
+
+def _bin_index(fl: Fluents, xy_m: np.ndarray) -> np.ndarray:
+    out = np.full(xy_m.shape[:-1], -1, dtype=np.int8)
+    for k, b in enumerate(fl.bins):
+        out[b.contains(xy_m)] = k
+    return out
+
+
+def _bound_radius(fl: Fluents) -> np.ndarray:
+    half = fl.size_m / 2.0
+    return np.where(np.array(fl.shape) == "ball", half, half * np.sqrt(2.0))
+
+
+def _impacts(p: np.ndarray, fl: Fluents, cfg: SegmentConfig) -> np.ndarray:
+    """(T, K) impacts: kinks whose approach speed along the kink's normal is fast enough.
+
+    The kink of step t (frame t-1 to t) shows first in the second difference at t-1."""
+    dt = fl.frame_period_s
+    g = np.array([0.0, -cfg.gravity_mps2 * dt * dt])
+    dev = _second_difference(p) - g  # (T, K, 2) metres per frame^2, free flight = 0
+    dv = np.linalg.norm(dev, axis=-1) / dt
+    normal = dev / np.maximum(np.linalg.norm(dev, axis=-1, keepdims=True), 1e-12)
+    w = np.zeros_like(p)
+    w[1:] = p[1:] - p[:-1]
+    v_pre = w / dt  # velocity over the step into frame t (mid-step)
+    kink = dv > cfg.kink_mps
+    start = kink & ~np.roll(kink, 1, axis=0)
+    start[0] = kink[0]
+    impact = np.zeros(kink.shape, dtype=bool)
+    t_idx, k_idx = np.nonzero(start)
+    for t, k in zip(t_idx, k_idx, strict=True):
+        approach = -float(v_pre[t, k] @ normal[t, k])
+        if approach > IMPACT_SPEED_MPS and t + 1 < len(p):
+            impact[t + 1, k] = True
+    return impact
+
+
+def _frames_since(flags: np.ndarray) -> np.ndarray:
+    """(T, K) frames since each track's last True flag at or before t (large if none)."""
+    t = np.arange(len(flags))[:, None]
+    last = np.maximum.accumulate(np.where(flags, t, -(10**9)), axis=0)
+    return t - last
+
+
+def _grasp_offset(hand_xy_m: np.ndarray, hand_step_m: np.ndarray, cfg: SegmentConfig) -> int:
+    """Frames from a carried run's first frame to the grasp: the start of the hand's last
+    stationary stretch before it lifts (moves `carry_lift_m` from where the run began)."""
+    moved = np.flatnonzero(np.linalg.norm(hand_xy_m - hand_xy_m[0], axis=-1) > cfg.carry_lift_m)
+    lift = int(moved[0]) if moved.size else len(hand_xy_m)
+    still = np.flatnonzero(hand_step_m[:lift] < cfg.hand_still_m)
+    if not still.size:
+        return 0
+    moving = np.flatnonzero(hand_step_m[: still[-1]] >= cfg.hand_still_m)
+    return int(moving[-1]) + 1 if moving.size else 0
+
+
+def _carried(p: np.ndarray, fl: Fluents, cfg: SegmentConfig) -> np.ndarray:
+    """(T, K) runs where the hand-object offset holds still within reach and the hand travels."""
+    hand = fl.agent_xy_m
+    t_n, k_n = p.shape[:2]
+    out = np.zeros((t_n, k_n), dtype=bool)
+    if fl.agent != "hand" or not np.isfinite(hand).any():
+        return out
+    hand = _fill_nan(hand)
+    offset = p - hand[:, None, :]
+    near = np.linalg.norm(offset, axis=-1) < cfg.hand_reach_m
+    clipped = fl.partial.copy()
+    clipped[1:] |= fl.partial[:-1]
+    tol = np.where(clipped, cfg.carry_tol_partial_m, cfg.carry_tol_m)
+    still = np.zeros((t_n, k_n), dtype=bool)
+    still[1:] = np.linalg.norm(offset[1:] - offset[:-1], axis=-1) < tol[1:]
+    ok = near & still
+    hand_step = np.zeros(t_n)
+    hand_step[1:] = np.linalg.norm(hand[1:] - hand[:-1], axis=-1)
+    ok |= binary_closing(ok, np.ones((cfg.carry_gap_frames + 1, 1), dtype=bool)) & clipped
+    for k in range(k_n):
+        for a, b in finite_runs(ok[:, k]):
+            travel = np.linalg.norm(hand[a:b] - hand[a], axis=-1).max()
+            if travel > cfg.carry_travel_m:
+                out[a + _grasp_offset(hand[a:b], hand_step[a:b], cfg) : b, k] = True
+    return out
+
+
+def _pushed(p: np.ndarray, fl: Fluents, cfg: SegmentConfig) -> np.ndarray:
+    t_n, k_n = p.shape[:2]
+    if fl.agent != "pusher" or not np.isfinite(fl.agent_xy_m).any():
+        return np.zeros((t_n, k_n), dtype=bool)
+    body = _fill_nan(fl.agent_xy_m)
+    rb = _bound_radius(fl)[None, :]
+    dx = np.abs(p[..., 0] - body[:, None, 0])
+    dy = np.abs(p[..., 1] - body[:, None, 1])
+    return (dx < cfg.pusher_half_width_m + rb + cfg.contact_gap_m) & (
+        dy < cfg.pusher_height_m / 2 + rb + cfg.contact_gap_m
+    )
+
+
+def kinematic_facts(fl: Fluents, config: SegmentConfig | None = None) -> FactArrays:
+    """Fill the label rules' facts for every frame and track from the fluents alone."""
+    cfg = (config or SegmentConfig()).validate()
+    dt = fl.frame_period_s
+    p = np.stack([_fill_nan(fl.raw_xy_m[:, k]) for k in range(fl.n_tracks)], axis=1)
+    if p.size == 0:
+        p = np.zeros((fl.n_frames, fl.n_tracks, 2))
+    angle = np.stack([_fill_nan(fl.raw_angle_rad[:, k]) for k in range(fl.n_tracks)], axis=1)
+    v = _central_rate(p, dt)
+    omega = _calm_rate(angle, dt)
+    speed = np.linalg.norm(v, axis=-1)
+    speed = np.minimum(speed, _calm_rate(p, dt, vector=True))
+    if cfg.rate_median_frames > 1:
+        v = median_filter(v, size=(cfg.rate_median_frames, 1, 1), mode="nearest")
+        speed = median_filter(speed, size=(cfg.rate_median_frames, 1), mode="nearest")
+        omega = median_filter(omega, size=(cfg.rate_median_frames, 1), mode="nearest")
+    slip = np.abs(v[..., 0] + omega * fl.size_m[None, :] / 2.0)
+    g = np.array([0.0, -cfg.gravity_mps2 * dt * dt])
+    off_free = np.linalg.norm(_second_difference(p) - g, axis=-1) / (dt * dt) > cfg.free_tol_mps2
+    contact = off_free.copy()
+    contact[1:] &= off_free[:-1]
+    # A wider second difference averages pixel noise away: free flight must fail it too.
+    h = cfg.free_span_frames
+    wide = np.zeros_like(p)
+    wide[h:-h] = (p[2 * h:] - 2.0 * p[h:-h] + p[: -2 * h]) / (h * h)
+    wide[:h], wide[-h:] = wide[h], wide[-h - 1]
+    contact &= np.linalg.norm(wide - g, axis=-1) / (dt * dt) > cfg.free_tol_mps2
+    own = _impacts(p, fl, cfg)
+    carried = _carried(p, fl, cfg)
+    near_clipped = binary_dilation(fl.partial, np.ones((5, 1), dtype=bool))
+    own &= ~carried & ~near_clipped
+    impact = own
+    # Under the hand the position is biased by occlusion: before a grasp, assume the object
+    # rests; just after a release, that it flies.
+    after_release = _frames_since(carried) <= cfg.release_frames
+    contact = np.where(near_clipped, ~after_release, contact)
+    # The two frames before an impact carry its kink in their second differences.
+    contact[:-1] &= ~impact[1:]
+    contact[:-2] &= ~impact[2:]
+    contact |= impact
+    pushed = _pushed(p, fl, cfg)
+    bins = _bin_index(fl, p)
+    t_n, k_n = speed.shape
+    bouncing = np.zeros((t_n, k_n), dtype=bool)
+    state = np.zeros(k_n, dtype=bool)
+    calm_run = np.zeros(k_n, dtype=np.int64)
+    for t in range(t_n):
+        state |= impact[t]
+        calm = contact[t] & (np.abs(v[t, :, 1]) < SETTLE_VY_MPS) & ~impact[t]
+        calm_run = np.where(calm, calm_run + 1, 0)
+        state &= ~(carried[t] | (calm_run >= SETTLE_FRAMES))
+        bouncing[t] = state
+    falling = ~contact & ~bouncing & ~carried & (speed > REST_SPEED_MPS)
+    return FactArrays(
+        speed_mps=speed,
+        omega_radps=omega,
+        slip_mps=slip,
+        contact=contact,
+        impact=impact,
+        carried=carried,
+        pushed=pushed,
+        falling=falling,
+        bouncing=bouncing,
+        in_bin=bins >= 0,
+        bin_index=bins,
+    )
+
+
+def label_frames(fl: Fluents, facts: FactArrays) -> np.ndarray:
+    """(T, K) int8 `Behaviour` codes from the shared rules, one call per frame and track."""
+    is_ball = [s == "ball" for s in fl.shape]
+    t_n, k_n = facts.speed_mps.shape
+    labels = np.zeros((t_n, k_n), dtype=np.int8)
+    cols = (
+        facts.speed_mps.tolist(), facts.omega_radps.tolist(), facts.slip_mps.tolist(),
+        facts.carried.tolist(), facts.pushed.tolist(), facts.falling.tolist(),
+        facts.bouncing.tolist(), facts.in_bin.tolist(),
+    )
+    sp, om, sl, ca, pu, fa, bo, ib = cols
+    for t in range(t_n):
+        for k in range(k_n):
+            labels[t, k] = label_of(
+                KinematicFacts(
+                    speed_mps=sp[t][k], omega_radps=om[t][k], slip_mps=sl[t][k],
+                    is_ball=is_ball[k], carried=ca[t][k], pushed=pu[t][k], falling=fa[t][k],
+                    bouncing=bo[t][k], in_bin=ib[t][k],
+                )
+            )
+    return labels
+
+
+def clean_labels(labels: np.ndarray, min_frames: int) -> np.ndarray:
+    """Merge runs shorter than `min_frames` into the preceding run (the first into the next)."""
+    out = labels.copy()
+    if min_frames <= 1:
+        return out
+    for k in range(out.shape[1]):
+        col = out[:, k]
+        changed = True
+        while changed:
+            changed = False
+            starts = np.flatnonzero(np.diff(col, prepend=col[0] - 1))
+            ends = np.append(starts[1:], len(col))
+            for a, b in zip(starts, ends, strict=True):
+                if b - a < min_frames and len(starts) > 1:
+                    col[a:b] = col[a - 1] if a > 0 else col[b]
+                    changed = True
+                    break
+    return out
+
+
+def _unobserved_to_nearest(labels: np.ndarray, observed: np.ndarray) -> np.ndarray:
+    out = labels.copy()
+    for k in range(labels.shape[1]):
+        ok = observed[:, k]
+        if ok.any() and not ok.all():
+            col = out[:, k].astype(np.float64)
+            col[~ok] = np.nan
+            out[:, k] = _fill_nan(col).astype(np.int8)
+    return out
+
+
+def segments_from_labels(labels: np.ndarray, track_ids: tuple[int, ...]):
+    """Per track, the runs of one label as `Segment`s (inclusive frame ranges)."""
+    out = []
+    for k, tid in enumerate(track_ids):
+        col = labels[:, k]
+        starts = np.flatnonzero(np.diff(col, prepend=np.int16(col[0]) - 1)) if len(col) else []
+        ends = np.append(np.asarray(starts)[1:], len(col)) - 1
+        out.append(
+            tuple(
+                Segment(int(tid), Behaviour(int(col[a])), int(a), int(b))
+                for a, b in zip(starts, ends, strict=True)
+            )
+        )
+    return tuple(out)
+
+
+def state_features(fl: Fluents, k: int, frame: int, bin_index: int) -> np.ndarray:
+    """Feature vector of track k at `frame`, in `STATE_FEATURES` order."""
+    return np.array(
+        [
+            fl.x_m[frame, k], fl.y_m[frame, k], fl.angle_rad[frame, k], fl.vx_mps[frame, k],
+            fl.vy_mps[frame, k], fl.omega_radps[frame, k], float(bin_index),
+            frame * fl.frame_period_s,
+        ]
+    )
+
+
+def segment_fluents(fl: Fluents, config: SegmentConfig | None = None) -> Segments:
+    """Time-driven fluents -> per-frame labels, behaviour segments and the states between."""
+    cfg = (config or SegmentConfig()).validate()
+    facts = kinematic_facts(fl, cfg)
+    labels = clean_labels(label_frames(fl, facts), cfg.min_segment_frames)
+    labels = _unobserved_to_nearest(labels, fl.observed)
+    segs = segments_from_labels(labels, fl.track_ids)
+    states, frames = [], []
+    last = fl.n_frames - 1
+    for k, track_segs in enumerate(segs):
+        fr = np.array([s.start_frame for s in track_segs] + [last], dtype=np.int64)
+        frames.append(fr)
+        states.append(
+            np.stack([state_features(fl, k, int(f), int(facts.bin_index[f, k])) for f in fr])
+            if len(fr) else np.zeros((0, len(STATE_FEATURES)))
+        )
+    return Segments(
+        track_ids=fl.track_ids,
+        colour=fl.colour,
+        shape=fl.shape,
+        frame_period_s=fl.frame_period_s,
+        labels=labels,
+        segments=segs,
+        states=tuple(states),
+        state_frames=tuple(frames),
+        agent_xy_m=fl.agent_xy_m,
+    )
+
+
+# -- scores against ground truth -------------------------------------------------------------
+
+def match_tracks(track_xy_m: np.ndarray, truth_xy_m: np.ndarray) -> list[tuple[int, int]]:
+    """Hungarian matching of K tracks (T, K, 2) to N truth objects (T, N, 2) by mean distance
+    over the frames where both are known; pairs (track index, truth index)."""
+    k_n, n_n = track_xy_m.shape[1], truth_xy_m.shape[1]
+    cost = np.full((k_n, n_n), 1e6)
+    for k in range(k_n):
+        d = np.linalg.norm(track_xy_m[:, k, None, :] - truth_xy_m, axis=-1)  # (T, N)
+        ok = np.isfinite(d)
+        n_ok = ok.sum(axis=0)
+        mean = np.where(n_ok > 0, np.where(ok, d, 0.0).sum(axis=0) / np.maximum(n_ok, 1), 1e6)
+        cost[k] = mean
+    rows, cols = linear_sum_assignment(cost)
+    return [(int(r), int(c)) for r, c in zip(rows, cols, strict=True) if cost[r, c] < 1e6]
+
+
+def frame_accuracy(pred: np.ndarray, truth: np.ndarray, start_frame: int = 0) -> float:
+    """Fraction of frames (from `start_frame`) whose labels agree; (T,) or (T, M) arrays."""
+    p, t = np.asarray(pred)[start_frame:], np.asarray(truth)[start_frame:]
+    if p.shape != t.shape:
+        raise ImitateError(f"label arrays differ in shape: {p.shape} vs {t.shape}")
+    return float((p == t).mean()) if p.size else 1.0
+
+
+def change_points(labels: np.ndarray, start_frame: int = 0) -> np.ndarray:
+    """Frames t > start_frame where a (T,) label series differs from frame t - 1."""
+    col = np.asarray(labels)[start_frame:]
+    return np.flatnonzero(col[1:] != col[:-1]) + 1 + start_frame
+
+
+def changepoint_counts(
+    pred: np.ndarray, truth: np.ndarray, tol: int = 3, start_frame: int = 0
+) -> tuple[int, int, int]:
+    """(true positives, predicted, actual) change points of two (T,) series; a predicted one
+    matches at most one actual one within `tol` frames (optimal one-to-one assignment)."""
+    cp_p, cp_t = change_points(pred, start_frame), change_points(truth, start_frame)
+    if cp_p.size == 0 or cp_t.size == 0:
+        return 0, int(cp_p.size), int(cp_t.size)
+    gap = np.abs(cp_p[:, None] - cp_t[None, :])
+    rows, cols = linear_sum_assignment(np.where(gap <= tol, gap, 1e6))
+    tp = int((gap[rows, cols] <= tol).sum())
+    return tp, int(cp_p.size), int(cp_t.size)
+
+
+def changepoint_f1(pred: np.ndarray, truth: np.ndarray, tol: int = 3,
+                   start_frame: int = 0) -> float:
+    """F1 of change points of (T,) or (T, M) label arrays (columns paired), tolerance in frames."""
+    p, t = np.atleast_2d(np.asarray(pred).T).T, np.atleast_2d(np.asarray(truth).T).T
+    if p.shape != t.shape:
+        raise ImitateError(f"label arrays differ in shape: {p.shape} vs {t.shape}")
+    tp = n_p = n_t = 0
+    for m in range(p.shape[1]):
+        a, b, c = changepoint_counts(p[:, m], t[:, m], tol, start_frame)
+        tp, n_p, n_t = tp + a, n_p + b, n_t + c
+    return f1_from_counts(tp, n_p, n_t)
+
+
+def f1_from_counts(tp: int, n_pred: int, n_true: int) -> float:
+    if n_pred == 0 and n_true == 0:
+        return 1.0
+    return 2.0 * tp / (n_pred + n_true)

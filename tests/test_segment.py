@@ -1,0 +1,93 @@
+"""Behaviour segmentation from kinematics against the truth's labels on real demonstrations."""
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from observe.fluents import fluents_from_tracks
+from observe.segment import (
+    change_points,
+    changepoint_f1,
+    frame_accuracy,
+    kinematic_facts,
+    match_tracks,
+    segment_fluents,
+)
+from world.demonstrator import run_demonstration
+from world.errors import ImitateError
+from world.generate import generate_scene
+from world.vocabulary import Behaviour
+
+_BENCH = Path(__file__).resolve().parents[1] / "benchmarks" / "segmentation_scores.py"
+_spec = importlib.util.spec_from_file_location("segmentation_scores", _BENCH)
+bench = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(bench)
+
+
+@pytest.fixture(scope="module", params=[("clean", 4), ("throw", 2)])
+def demo(request):
+    task, seed = request.param
+    ep = run_demonstration(generate_scene(task, seed, 2), seed)
+    return ep, segment_fluents(fluents_from_tracks(bench.tracks_from_truth(ep)))
+
+
+def test_labels_agree_with_truth_from_truth_tracks(demo):
+    ep, seg = demo
+    assert frame_accuracy(seg.labels, ep.truth.label) >= 0.95
+    assert changepoint_f1(seg.labels, ep.truth.label, tol=3) >= 0.85
+
+
+def test_each_item_is_carried_dropped_and_ends_in_a_bin(demo):
+    ep, seg = demo
+    for k in range(seg.labels.shape[1]):
+        order = [s.label for s in seg.segments[k]]
+        assert order[0] == Behaviour.resting and order[-1] == Behaviour.in_bin
+        c = order.index(Behaviour.carried)
+        assert order[c + 1] == Behaviour.falling and Behaviour.bouncing in order[c + 2 :]
+        # n behaviours give n + 1 states, the last at the final frame, in the bin
+        assert len(seg.states[k]) == len(seg.segments[k]) + 1
+        assert seg.state_frames[k][-1] == ep.n_frames - 1 and seg.states[k][-1][6] >= 0
+
+
+def test_release_and_landing_are_found_within_tolerance(demo):
+    ep, seg = demo
+    facts = kinematic_facts(fluents_from_tracks(bench.tracks_from_truth(ep)))
+    for k in range(seg.labels.shape[1]):
+        truth_fall = np.flatnonzero(ep.truth.label[:, k] == Behaviour.falling)[0]
+        seen_fall = np.flatnonzero(facts.falling[:, k])[0]
+        assert abs(int(seen_fall) - int(truth_fall)) <= 2
+        truth_impact = np.flatnonzero(ep.truth.label[:, k] == Behaviour.bouncing)[0]
+        assert abs(int(np.flatnonzero(facts.impact[:, k])[0]) - int(truth_impact)) <= 1
+
+
+def test_scene_scores_count_unmatched_objects(demo):
+    ep, _ = demo
+    counts = bench.score_scene(bench.tracks_from_truth(ep), ep, tol=3)
+    assert counts["frames"] == ep.n_frames * len(ep.spec.objects)
+    assert counts["right"] / counts["frames"] >= 0.95
+    assert 0 < counts["tp"] <= min(counts["pred"], counts["true"])
+
+
+def test_changepoint_f1_uses_the_tolerance_and_one_to_one_matching():
+    truth = np.array([0] * 10 + [1] * 10 + [2] * 10)
+    assert change_points(truth).tolist() == [10, 20]
+    near = np.array([0] * 12 + [1] * 10 + [2] * 8)  # both 2 frames late
+    far = np.array([0] * 14 + [1] * 10 + [2] * 6)  # both 4 frames late
+    assert changepoint_f1(near, truth, tol=3) == 1.0
+    assert changepoint_f1(far, truth, tol=3) == 0.0
+    double = np.array([0] * 10 + [1] + [3] + [1] * 8 + [2] * 10)  # two changes near one
+    assert changepoint_f1(double, truth, tol=3) == pytest.approx(2 * 2 / (4 + 2))
+    assert frame_accuracy(near, truth) == pytest.approx(26 / 30)
+    with pytest.raises(ImitateError, match="shape"):
+        frame_accuracy(near[:5], truth)
+
+
+def test_tracks_match_truth_objects_by_position():
+    rng = np.random.default_rng(0)
+    truth = rng.uniform(0, 3, size=(20, 3, 2))
+    order = [2, 0, 1]
+    tracks = truth[:, order] + rng.normal(0, 0.01, truth[:, order].shape)
+    tracks[5:9, 1] = np.nan
+    assert sorted(match_tracks(tracks, truth)) == [(0, 2), (1, 0), (2, 1)]
