@@ -43,12 +43,15 @@ class LearnConfig:
     learning_rate: float = 0.01
     train_steps: int = 150
     hidden: int = 32
+    stop_after_solved: int = 0  # stop once exploitation earned 0 this many times in a row
 
     def validate(self) -> LearnConfig:
         if self.update not in UPDATES:
             raise ImitateError(f"update={self.update!r} is unknown; choose one of {UPDATES}")
         if not 1 <= self.iterations <= 10000:
             raise ImitateError(f"iterations={self.iterations} is outside [1, 10000]")
+        if self.stop_after_solved < 0:
+            raise ImitateError(f"stop_after_solved={self.stop_after_solved} must be >= 0")
         if not 0.0 < self.exploration_sigma <= 10.0:
             raise ImitateError(f"exploration_sigma={self.exploration_sigma} is outside (0, 10]")
         return self
@@ -223,10 +226,14 @@ def learn(
     on_iteration: Callable[[IterationRecord], None] | None = None,
 ) -> tuple[Learner, list[IterationRecord]]:
     learner = Learner(demos, config, rng, torch_generator)
-    history = []
+    history: list[IterationRecord] = []
+    solved_run = 0
     for i in range(config.iterations):
         record = learner.step(i)
         history.append(record)
         if on_iteration is not None:
             on_iteration(record)
+        solved_run = solved_run + 1 if record.current_reward == 0.0 else 0
+        if config.stop_after_solved and solved_run >= config.stop_after_solved:
+            break
     return learner, history

@@ -13,6 +13,7 @@ from collections.abc import Callable
 import cv2
 import numpy as np
 
+import correspond.bench
 from world.demonstrator import demonstration_script, run_demonstration
 from world.generate import generate_scene
 from world.physics import Physics
@@ -62,6 +63,8 @@ def sim_render_truth_fps(quick: bool) -> float:
 
 
 BENCHMARKS: dict[str, Callable[[bool], float]] = {
+    "astar_seconds": correspond.bench.astar_seconds,
+    "learn_iteration_seconds": correspond.bench.learn_iteration_seconds,
     "sim_render_fps": sim_render_fps,
     "sim_render_truth_fps": sim_render_truth_fps,
 }

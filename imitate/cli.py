@@ -16,6 +16,7 @@ from world.errors import ImitateError
 COMMANDS = (
     "imitate.cmd_demo",
     "imitate.cmd_bench",
+    "imitate.cmd_learn",
 )
 
 

@@ -11,6 +11,7 @@ import hashlib
 import json
 import os
 import uuid
+from collections.abc import Callable
 from pathlib import Path
 
 import cv2
@@ -188,9 +189,16 @@ def default_blueprint(names: tuple[str, ...]) -> rrb.Blueprint:
     )
 
 
-def save_episode(episode: Episode, path: str | Path) -> Path:
-    """Write the episode's recording to `path` atomically (temp file in the same directory,
-    then rename); raise `ImitateError` if Rerun wrote nothing (e.g. RERUN=off)."""
+def write_recording(
+    path: str | Path,
+    recording_id: str,
+    name: str,
+    blueprint: rrb.Blueprint,
+    log: Callable[[rr.RecordingStream], None],
+) -> Path:
+    """Write one recording to `path` atomically (temp file in the same directory, then rename):
+    `log` fills an explicit stream whose batcher is NEVER, so equal data gives equal files.
+    Raises `ImitateError` if Rerun wrote nothing (e.g. RERUN=off)."""
     path = Path(path)
     if path.suffix != ".rrd":
         raise ImitateError(f"recording path {str(path)!r} must end in .rrd")
@@ -201,14 +209,14 @@ def save_episode(episode: Episode, path: str | Path) -> Path:
     tmp = path.with_name(f".{path.name}.{os.getpid()}-{uuid.uuid4().hex[:8]}.tmp")
     rec = rr.RecordingStream(
         application_id=APPLICATION_ID,
-        recording_id=recording_id_for(episode),
+        recording_id=recording_id,
         batcher_config=rr.ChunkBatcherConfig.NEVER(),
     )
     try:
-        rec.save(tmp, default_blueprint=default_blueprint(episode.truth.names))
+        rec.save(tmp, default_blueprint=blueprint)
         try:
-            rec.send_recording_name(f"{episode.spec.task} seed {episode.seed}")
-            log_episode(episode, rec)
+            rec.send_recording_name(name)
+            log(rec)
             rec.flush()
         finally:
             rec.disconnect()  # closes the file sink: the footer is written before this returns
@@ -221,3 +229,14 @@ def save_episode(episode: Episode, path: str | Path) -> Path:
     finally:
         tmp.unlink(missing_ok=True)
     return path
+
+
+def save_episode(episode: Episode, path: str | Path) -> Path:
+    """Write the episode's recording to `path` (see `write_recording`)."""
+    return write_recording(
+        path,
+        recording_id_for(episode),
+        f"{episode.spec.task} seed {episode.seed}",
+        default_blueprint(episode.truth.names),
+        lambda rec: log_episode(episode, rec),
+    )

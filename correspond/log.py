@@ -1,0 +1,129 @@
+"""Rerun logging of the correspondence stage (an observer: learning runs without it).
+
+Paths: `correspond/internal_model/<k>` (GraphNodes + GraphEdges, subsampled when large),
+`correspond/search/<k>` (the exploitation search tree per iteration, as a graph),
+`correspond/mapping/<k>` (internal state -> observed index, a markdown table per iteration),
+`correspond/reward/{current,new}` and `correspond/nodes_expanded` (Scalars), all on the
+`iteration` timeline; `correspond/execution/<k>/image` the final pusher run's frames on `frame`.
+"""
+
+from __future__ import annotations
+
+import uuid
+
+import cv2
+import rerun as rr
+import rerun.blueprint as rrb
+
+from correspond.internal_model import InternalModel
+from correspond.learn import IterationRecord
+from correspond.run import Execution, LearnOutcome
+from correspond.search import STAY, SearchResult
+from world.errors import ImitateError
+
+MAX_GRAPH_NODES = 400
+MAX_TREE_NODES = 300
+
+
+def state_label(model: InternalModel, s: int) -> str:
+    cart, *places = model.states[s].tolist()
+    n = model.n_locations
+    items = ",".join(f"b{p - n}" if p >= n else str(p) for p in places)
+    return f"cart {cart} | {items}"
+
+
+def log_internal_model(rec: rr.RecordingStream, k: int, model: InternalModel) -> None:
+    """Breadth-first order is kept, so a subsample shows the part nearest the start."""
+    keep = min(model.n_states, MAX_GRAPH_NODES)
+    ids = [str(s) for s in range(keep)]
+    rec.log(f"correspond/internal_model/{k}",
+            rr.GraphNodes(ids, labels=[state_label(model, s) for s in range(keep)]), static=True)
+    edges = sorted(
+        {(s, int(t)) for s in range(keep) for t in model.successors[s] if t < keep and t != s}
+    )
+    rec.log(f"correspond/internal_model/{k}",
+            rr.GraphEdges([(str(a), str(b)) for a, b in edges], graph_type="directed"),
+            static=True)
+
+
+def mapping_markdown(model: InternalModel, result: SearchResult) -> str:
+    lines = ["| step | observed index | internal state | action |", "| --- | --- | --- | --- |"]
+    actions = (*result.actions, None)
+    for step, ((s, j), a) in enumerate(zip(result.path, actions, strict=True)):
+        name = "" if a is None else ("stay" if a == STAY else model.action_names[a])
+        lines.append(f"| {step} | {j} | {state_label(model, s)} | {name} |")
+    return "\n".join(lines)
+
+
+def log_iteration(
+    rec: rr.RecordingStream, record: IterationRecord, models: tuple[InternalModel, ...]
+) -> None:
+    rec.set_time("iteration", sequence=record.iteration)
+    rec.log("correspond/reward/current", rr.Scalars(record.current_reward))
+    rec.log("correspond/reward/new", rr.Scalars(record.new_reward))
+    rec.log("correspond/nodes_expanded", rr.Scalars(record.nodes_expanded))
+    for k, (result, model) in enumerate(zip(record.current, models, strict=True)):
+        nodes = list(dict.fromkeys([result.path[0]] + [c for _, c in result.tree]))
+        on_path = set(result.path)
+        nodes = [n for n in nodes if n in on_path] + [n for n in nodes if n not in on_path]
+        nodes = nodes[:MAX_TREE_NODES]
+        kept = set(nodes)
+        rec.log(f"correspond/search/{k}", rr.GraphNodes(
+            [f"{s}@{j}" for s, j in nodes],
+            labels=[f"{state_label(model, s)} @ {j}" for s, j in nodes],
+            colors=[(230, 80, 0) if n in on_path else (120, 120, 120) for n in nodes],
+        ))
+        rec.log(f"correspond/search/{k}", rr.GraphEdges(
+            [(f"{p[0]}@{p[1]}", f"{c[0]}@{c[1]}") for p, c in result.tree
+             if p in kept and c in kept],
+            graph_type="directed",
+        ))
+        rec.log(f"correspond/mapping/{k}",
+                rr.TextDocument(mapping_markdown(model, result), media_type="text/markdown"))
+
+
+def log_execution(rec: rr.RecordingStream, k: int, execution: Execution) -> None:
+    episode = execution.episode
+    for t in range(episode.n_frames):
+        rec.set_time("frame", sequence=t)
+        rec.set_time("time", duration=t * episode.frame_period_s)
+        ok, png = cv2.imencode(".png", cv2.cvtColor(episode.frames[t], cv2.COLOR_RGB2BGR))
+        if not ok:
+            raise ImitateError(f"PNG encoding of execution frame {t} failed")
+        rec.log(f"correspond/execution/{k}/image",
+                rr.EncodedImage(contents=png.tobytes(), media_type="image/png"))
+
+
+def log_outcome(rec: rr.RecordingStream, outcome: LearnOutcome) -> None:
+    models = tuple(layout.model for layout in outcome.layouts)
+    for k, model in enumerate(models):
+        log_internal_model(rec, k, model)
+    rec.log("correspond/reward/current", rr.SeriesLines(names="current (exploitation)"),
+            static=True)
+    rec.log("correspond/reward/new", rr.SeriesLines(names="new (exploration)"), static=True)
+    for record in outcome.history:
+        log_iteration(rec, record, models)
+    for k, execution in enumerate(outcome.final):
+        log_execution(rec, k, execution)
+
+
+def learn_blueprint() -> rrb.Blueprint:
+    """Reward curve (Fig. 7.1 as a live plot), the search and mapping, the pusher's run."""
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                rrb.TimeSeriesView(name="reward", origin="/correspond/reward"),
+                rrb.Spatial2DView(name="pusher execution", origin="/correspond/execution/0"),
+            ),
+            rrb.Vertical(
+                rrb.GraphView(name="search tree", origin="/correspond/search/0"),
+                rrb.TextDocumentView(name="state mapping", origin="/correspond/mapping/0"),
+                rrb.GraphView(name="internal model", origin="/correspond/internal_model/0"),
+            ),
+        ),
+        collapse_panels=True,
+    )
+
+
+def learn_recording_id(task: str, seed: int, n_layouts: int) -> str:
+    return str(uuid.uuid5(uuid.NAMESPACE_URL, f"imitate/learn/{task}/{seed}/{n_layouts}"))

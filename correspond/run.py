@@ -1,0 +1,162 @@
+"""The correspondence stage end to end: demonstrate, observe from frames, model, learn, execute.
+
+This is what `imitate learn` runs; it holds the order of things, the algorithms live in the
+modules it calls.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from correspond.execute import execute_policy
+from correspond.internal_model import InternalModel, InternalModelConfig, cached_internal_model
+from correspond.learn import Demonstration, IterationRecord, LearnConfig, Learner, learn
+from correspond.search import astar
+from observe.fluents import fluents_from_tracks
+from observe.model import DemonstrationModel, demonstration_model
+from observe.segment import segment_fluents
+from observe.track import track
+from world.demonstrator import run_demonstration
+from world.episode import Episode, target_bins
+from world.errors import ImitateError
+from world.generate import generate_scene
+from world.spec import SceneSpec
+
+TRANSFER_SEED_OFFSET = 100_000
+MAX_LAYOUT_TRIES = 10
+
+
+@dataclass(frozen=True)
+class Layout:
+    """One layout the robot learns from (or is tested on): scene, what the hand showed, what
+    perception made of it, and the robot's own model of the scene."""
+
+    seed: int
+    spec: SceneSpec
+    demonstration: Episode
+    observed: DemonstrationModel
+    model: InternalModel
+
+    def as_demonstration(self) -> Demonstration:
+        return Demonstration.build(self.spec, self.model, self.observed)
+
+
+@dataclass(frozen=True)
+class Execution:
+    seed: int
+    actions: tuple[int, ...]
+    episode: Episode
+    reward: float
+
+    @property
+    def success(self) -> bool:
+        return self.reward == 0.0
+
+
+@dataclass(frozen=True)
+class LearnOutcome:
+    layouts: tuple[Layout, ...]
+    skipped_seeds: tuple[int, ...]
+    history: tuple[IterationRecord, ...]
+    final: tuple[Execution, ...]
+    transfer: tuple[Execution, ...]
+    learner: Learner
+
+
+def observe_demonstration(episode: Episode) -> DemonstrationModel:
+    """Frames and camera model only -> the time-sliced demonstration model."""
+    tracks = track(episode.frames, episode.camera, episode.frame_period_s)
+    return demonstration_model(segment_fluents(fluents_from_tracks(tracks)))
+
+
+def pusher_can_solve(spec: SceneSpec, model: InternalModel) -> bool:
+    """Some state of the robot's own model has every item in one of its goal bins."""
+    goals = target_bins(spec)
+    places = model.states[:, 1:] - model.n_locations
+    ok = np.ones(model.n_states, dtype=bool)
+    for i, g in enumerate(goals):
+        ok &= np.isin(places[:, i], g)
+    return bool(ok.any())
+
+
+def prepare_layout(
+    task: str, seed: int, n_objects: int, config: InternalModelConfig, cache_dir: Path
+) -> Layout:
+    spec = generate_scene(task, seed, n_objects)
+    episode = run_demonstration(spec, seed)
+    observed = observe_demonstration(episode)
+    model = cached_internal_model(spec, config, np.random.default_rng(seed), cache_dir)
+    return Layout(seed, spec, episode, observed, model)
+
+
+def solvable_layouts(
+    task: str,
+    first_seed: int,
+    count: int,
+    n_objects: int,
+    config: InternalModelConfig,
+    cache_dir: Path,
+    progress: Callable[[int], None] | None = None,
+) -> tuple[list[Layout], list[int]]:
+    """`count` layouts from consecutive seeds, skipping those the pusher cannot solve at all
+    (its own explored model holds no goal state: e.g. an item walled in on the wrong side)."""
+    layouts, skipped = [], []
+    seed = first_seed
+    while len(layouts) < count:
+        if len(skipped) > MAX_LAYOUT_TRIES * count:
+            raise ImitateError(
+                f"only {len(layouts)} of {count} layouts from seed {first_seed} are solvable by "
+                "the pusher; try another seed or fewer objects"
+            )
+        layout = prepare_layout(task, seed, n_objects, config, cache_dir)
+        if pusher_can_solve(layout.spec, layout.model):
+            layouts.append(layout)
+            if progress is not None:
+                progress(len(layouts))
+        else:
+            skipped.append(seed)
+        seed += 1
+    return layouts, skipped
+
+
+def run_policy(learner: Learner, layout: Layout) -> Execution:
+    """Exploit the current D on a layout and execute the result in the physics."""
+    demo = layout.as_demonstration()
+    cost = learner.net.matrix(demo.features)
+    result = astar(demo.model.successors, cost, demo.model.start)
+    episode, reward = execute_policy(layout.spec, layout.model, result.robot_actions, layout.seed)
+    return Execution(layout.seed, result.robot_actions, episode, reward)
+
+
+def learn_task(
+    task: str,
+    seed: int,
+    n_demos: int,
+    n_objects: int,
+    learn_config: LearnConfig,
+    model_config: InternalModelConfig,
+    cache_dir: Path,
+    n_transfer: int = 0,
+    on_layout: Callable[[int], None] | None = None,
+    on_iteration: Callable[[IterationRecord], None] | None = None,
+) -> LearnOutcome:
+    layouts, skipped = solvable_layouts(task, seed, n_demos, n_objects, model_config, cache_dir,
+                                        on_layout)
+    rng = np.random.default_rng(seed)
+    generator = torch.Generator().manual_seed(seed)
+    demos = [layout.as_demonstration() for layout in layouts]
+    learner, history = learn(demos, learn_config, rng, generator, on_iteration)
+    final = tuple(run_policy(learner, layout) for layout in layouts)
+    transfer: tuple[Execution, ...] = ()
+    if n_transfer:
+        unseen, more_skipped = solvable_layouts(
+            task, seed + TRANSFER_SEED_OFFSET, n_transfer, n_objects, model_config, cache_dir
+        )
+        skipped += more_skipped
+        transfer = tuple(run_policy(learner, layout) for layout in unseen)
+    return LearnOutcome(tuple(layouts), tuple(skipped), tuple(history), final, transfer, learner)
