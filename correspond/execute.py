@@ -37,7 +37,7 @@ def execute_policy(
             if not 0 <= a < len(names):
                 raise ValueError(f"action {a} is outside [0, {len(names) - 1}]")
             try:
-                yield from primitive(physics, int(a), model.locations_x_m, spacing)
+                yield from primitive(physics, int(a), model.cart_x_m, spacing)
             except ControlError:
                 continue
 

@@ -80,7 +80,7 @@ def feature_set(spec: SceneSpec, model: InternalModel, demo: DemonstrationModel)
     places = model.states[:, 1:]
     x_int = model.place_x_m(places)
     bin_int = (places >= model.n_locations).astype(np.float64)
-    robot_x = model.locations_x_m[model.states[:, 0]]
+    robot_x = model.cart_x_m[model.states[:, 0]]
     internal = np.concatenate(
         [robot_x[:, None], np.stack([x_int, bin_int], axis=2).reshape(len(places), 2 * n)], axis=1
     )

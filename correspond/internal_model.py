@@ -34,6 +34,7 @@ from world.errors import ImitateError
 from world.physics import Physics
 from world.spec import SceneSpec
 
+MODEL_VERSION = 2  # part of the cache key: bump when exploration or snapping changes
 NEAR_M = 0.6
 SETTLE_S = 3.0
 SETTLE_SPEED_MPS = 0.02
@@ -64,7 +65,8 @@ class InternalModel:
     """states[s] = [cart location, item 0 place, item 1 place, ...]; a place >= n_locations is a
     bin. successors[s, a] is the most likely next state; outcomes[(s, a)] lists (s', p)."""
 
-    locations_x_m: np.ndarray  # (L,)
+    locations_x_m: np.ndarray  # (L,) item places on the floor
+    cart_x_m: np.ndarray  # (L,) the same places within the cart's reach
     bin_x_m: np.ndarray  # (B,)
     object_names: tuple[str, ...]
     action_names: tuple[str, ...]
@@ -94,10 +96,17 @@ def action_names(n_locations: int) -> tuple[str, ...]:
 
 
 def floor_locations(spec: SceneSpec, n: int) -> np.ndarray:
-    """n cart positions evenly spread between the walls (the cart's own reach)."""
+    """n places evenly spread over the floor between the walls, where items can lie."""
+    a = spec.arena
+    margin = max(o.bound_radius_m for o in spec.objects) + 0.005
+    return np.linspace(a.inner_left_m + margin, a.inner_right_m - margin, n)
+
+
+def cart_locations(spec: SceneSpec, locations: np.ndarray) -> np.ndarray:
+    """The cart's place for each location: the same x, clipped to where the cart fits."""
     a, p = spec.arena, spec.pusher
     margin = p.width_m / 2 + 0.01
-    return np.linspace(a.inner_left_m + margin, a.inner_right_m - margin, n)
+    return np.clip(locations, a.inner_left_m + margin, a.inner_right_m - margin)
 
 
 def _over_pit(spec: SceneSpec, x_m: float, margin_m: float) -> bool:
@@ -110,6 +119,7 @@ class _Simulator:
     def __init__(self, spec: SceneSpec, locations: np.ndarray):
         self.spec = spec
         self.loc = locations
+        self.cart = cart_locations(spec, locations)
         self.n_loc = len(locations)
         self.item_ok = np.array(
             [not _over_pit(spec, x, max(o.bound_radius_m for o in spec.objects)) for x in locations]
@@ -130,7 +140,7 @@ class _Simulator:
             else:
                 x, y = float(self.loc[place] + jitter[k]), floor_y + o.radius_m + 0.0005
             objects.append(replace(o, x_m=x, y_m=y, angle_rad=0.0))
-        cart_x = self._clear_cart_x(float(self.loc[state[0]] + jitter[-1]), objects)
+        cart_x = self._clear_cart_x(float(self.cart[state[0]] + jitter[-1]), objects)
         return replace(spec, objects=tuple(objects), pusher=replace(spec.pusher, x_m=cart_x))
 
     def _clear_cart_x(self, x_m: float, objects) -> float:
@@ -150,7 +160,7 @@ class _Simulator:
         self.runs += 1
         physics = Physics(self.scene_at(state, jitter), "pusher")
         try:
-            script = primitive(physics, action, self.loc, self.spacing_m)
+            script = primitive(physics, action, self.cart, self.spacing_m)
             rate = physics.spec.physics.frame_rate_hz
             for _ in zip(range(int(ACTION_TIMEOUT_S * rate)), script, strict=False):
                 physics.step_frame()
@@ -175,17 +185,18 @@ class _Simulator:
                 continue
             places[k] = j
             free.discard(j)
-        cart = int(np.argmin(np.abs(self.loc - physics.pusher_body.position.x)))
+        cart = int(np.argmin(np.abs(self.cart - physics.pusher_body.position.x)))
         return (cart, *places)
 
 
 def primitive(
-    physics: Physics, action: int, locations: np.ndarray, spacing_m: float
+    physics: Physics, action: int, cart_x_m: np.ndarray, spacing_m: float
 ) -> Iterator[None]:
-    """The controller behind action index `action` (see `action_names`)."""
-    n = len(locations)
+    """The controller behind action index `action` (see `action_names`); `cart_x_m` holds the
+    cart's place for each location."""
+    n = len(cart_x_m)
     if action < n:
-        return pusher_to(physics, float(locations[action]))
+        return pusher_to(physics, float(cart_x_m[action]))
     direction = -1 if (action - n) % 2 == 0 else 1
     distance = spacing_m * (1 if action - n < 2 else 2)
     target = nearest_item(physics, direction)
@@ -212,10 +223,10 @@ def _relevant_key(sim: _Simulator, state: tuple[int, ...], action: int) -> tuple
     drive, items ahead count only if at least one lies before the target (else the cart stops
     short of them all)."""
     n = sim.n_loc
-    cart_x = sim.loc[state[0]]
+    cart_x = sim.cart[state[0]]
     if action < n:
-        direction = np.sign(sim.loc[action] - cart_x)
-        reach = abs(sim.loc[action] - cart_x) + NEAR_M
+        direction = np.sign(sim.cart[action] - cart_x)
+        reach = abs(sim.cart[action] - cart_x) + NEAR_M
     else:
         direction = -1 if (action - n) % 2 == 0 else 1
         reach = np.inf
@@ -298,6 +309,7 @@ def build_internal_model(
             progress(len(rows), len(order))
     return InternalModel(
         locations_x_m=locations,
+        cart_x_m=sim.cart,
         bin_x_m=np.array([b.x_m for b in spec.bins]),
         object_names=tuple(o.name for o in spec.objects),
         action_names=actions,
@@ -310,7 +322,10 @@ def build_internal_model(
 
 
 def model_cache_key(spec: SceneSpec, config: InternalModelConfig) -> str:
-    text = json.dumps({"scene": spec.to_dict(), "config": asdict(config)}, sort_keys=True)
+    text = json.dumps(
+        {"version": MODEL_VERSION, "scene": spec.to_dict(), "config": asdict(config)},
+        sort_keys=True,
+    )
     return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 
@@ -327,6 +342,7 @@ def cached_internal_model(
         data = np.load(path, allow_pickle=False)
         return InternalModel(
             locations_x_m=data["locations_x_m"],
+            cart_x_m=data["cart_x_m"],
             bin_x_m=data["bin_x_m"],
             object_names=tuple(str(x) for x in data["object_names"]),
             action_names=tuple(str(x) for x in data["action_names"]),
@@ -343,6 +359,7 @@ def cached_internal_model(
         np.savez_compressed(
             f,
             locations_x_m=model.locations_x_m,
+            cart_x_m=model.cart_x_m,
             bin_x_m=model.bin_x_m,
             object_names=np.array(model.object_names),
             action_names=np.array(model.action_names),

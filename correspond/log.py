@@ -9,7 +9,9 @@ Paths: `correspond/internal_model/<k>` (GraphNodes + GraphEdges, subsampled when
 
 from __future__ import annotations
 
+import json
 import uuid
+from dataclasses import asdict
 
 import cv2
 import rerun as rr
@@ -96,6 +98,16 @@ def log_execution(rec: rr.RecordingStream, k: int, execution: Execution) -> None
 
 def log_outcome(rec: rr.RecordingStream, outcome: LearnOutcome) -> None:
     models = tuple(layout.model for layout in outcome.layouts)
+    config = {
+        "learn": asdict(outcome.learner.config),
+        "layouts": [
+            {"seed": layout.seed, "internal_states": layout.model.n_states,
+             "observed_states": layout.observed.n_slices, "scene": layout.spec.to_dict()}
+            for layout in outcome.layouts
+        ],
+    }
+    rec.log("correspond/config", rr.TextDocument(json.dumps(config, indent=2, sort_keys=True)),
+            static=True)
     for k, model in enumerate(models):
         log_internal_model(rec, k, model)
     rec.log("correspond/reward/current", rr.SeriesLines(names="current (exploitation)"),
