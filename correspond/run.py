@@ -24,7 +24,7 @@ from observe.track import track
 from world.demonstrator import run_demonstration
 from world.episode import Episode, target_bins
 from world.errors import ImitateError
-from world.generate import generate_scene
+from world.generate import first_pit_ahead, generate_scene
 from world.spec import SceneSpec
 
 TRANSFER_SEED_OFFSET = 100_000
@@ -84,10 +84,20 @@ def pusher_can_solve(spec: SceneSpec, model: InternalModel) -> bool:
     return bool(ok.any())
 
 
+def reachable_by_pushing(spec: SceneSpec) -> bool:
+    """A quick necessary condition (see `world.generate.pushable_variant`): the first pit ahead
+    of every item, pushed away from the cart, is one of its goals."""
+    return all(
+        first_pit_ahead(spec, o.x_m) in goals
+        for o, goals in zip(spec.objects, target_bins(spec), strict=True)
+    )
+
+
 def prepare_layout(
-    task: str, seed: int, n_objects: int, config: InternalModelConfig, cache_dir: Path
+    task: str, seed: int, n_objects: int, config: InternalModelConfig, cache_dir: Path,
+    spec: SceneSpec | None = None,
 ) -> Layout:
-    spec = generate_scene(task, seed, n_objects)
+    spec = spec or generate_scene(task, seed, n_objects, for_pusher=True)
     episode = run_demonstration(spec, seed)
     observed = observe_demonstration(episode)
     model = cached_internal_model(spec, config, np.random.default_rng(seed), cache_dir)
@@ -113,7 +123,12 @@ def solvable_layouts(
                 f"only {len(layouts)} of {count} layouts from seed {first_seed} are solvable by "
                 "the pusher; try another seed or fewer objects"
             )
-        layout = prepare_layout(task, seed, n_objects, config, cache_dir)
+        spec = generate_scene(task, seed, n_objects, for_pusher=True)
+        if not reachable_by_pushing(spec):
+            skipped.append(seed)
+            seed += 1
+            continue
+        layout = prepare_layout(task, seed, n_objects, config, cache_dir, spec)
         if pusher_can_solve(layout.spec, layout.model):
             layouts.append(layout)
             if progress is not None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from world.errors import SceneError
@@ -21,9 +23,18 @@ PIT_MARGIN_M = 0.12
 GAP_M = 0.05
 
 
-def generate_scene(task: str, seed: int, n_objects: int = 3) -> SceneSpec:
+def generate_scene(
+    task: str, seed: int, n_objects: int = 3, for_pusher: bool = False
+) -> SceneSpec:
     """A random layout: bins, items resting on the floor, the pusher parked clear of them
-    (for more than six items there is no room to park it: such scenes are for the hand)."""
+    (for more than six items there is no room to park it: such scenes are for the hand).
+
+    `for_pusher` keeps only layouts the pusher's body can solve: it cannot pass items, so an
+    item left of the cart can only be pushed left and drops into the first pit it reaches
+    there (likewise on the right); that pit must be one of the item's goals. For `sort` the
+    item then takes that bin's colour."""
+    if for_pusher and n_objects > 6:
+        raise SceneError(f"n_objects={n_objects} leaves no room for the pusher; use at most 6")
     if task not in TASKS:
         raise SceneError(f"task={task!r} is unknown; choose one of {', '.join(TASKS)}")
     if not 1 <= n_objects <= MAX_OBJECTS:
@@ -31,8 +42,10 @@ def generate_scene(task: str, seed: int, n_objects: int = 3) -> SceneSpec:
     if seed < 0:
         raise SceneError(f"seed={seed!r} must be a non-negative integer")
     rng = np.random.default_rng(seed)
-    for _ in range(200):
+    for _ in range(200 if not for_pusher else 2000):
         spec = _try_layout(task, n_objects, rng)
+        if spec is not None and for_pusher:
+            spec = pushable_variant(spec)
         if spec is not None:
             return spec.validate()
     raise SceneError(f"could not place {n_objects} objects for task {task!r} with seed {seed}")
@@ -103,3 +116,23 @@ def _try_layout(task: str, n: int, rng: np.random.Generator) -> SceneSpec | None
         pusher=PusherSpec(x_m=round(px, 3)),
         hand=hand,
     )
+
+
+def first_pit_ahead(spec: SceneSpec, x_m: float) -> int | None:
+    """Index of the first bin an item at `x_m` falls into when pushed away from the cart."""
+    side = -1.0 if x_m < spec.pusher.x_m else 1.0
+    ahead = [(abs(b.x_m - x_m), k) for k, b in enumerate(spec.bins) if (b.x_m - x_m) * side > 0]
+    return min(ahead)[1] if ahead else None
+
+
+def pushable_variant(spec: SceneSpec) -> SceneSpec | None:
+    """The layout with each item's goal being the first pit ahead of it, or None."""
+    objects = []
+    for o in spec.objects:
+        k = first_pit_ahead(spec, o.x_m)
+        if k is None:
+            return None
+        if spec.task == "sort":
+            o = replace(o, colour=spec.bins[k].colour)
+        objects.append(o)
+    return replace(spec, objects=tuple(objects))
