@@ -36,9 +36,12 @@ PUSHER_LO = np.array([0, 0, 0], np.uint8)  # body (55, 55, 60) and wheels (20)
 PUSHER_HI = np.array([180, 70, 70], np.uint8)
 WHITE_LO = np.array([0, 0, 246], np.uint8)  # a ball's marker: not the object's outline
 WHITE_HI = np.array([180, 40, 255], np.uint8)
+NOISY_WHITE_LO = np.array([0, 0, 244], np.uint8)  # blur blends the marker into the object
+NOISY_WHITE_HI = np.array([180, 130, 255], np.uint8)
 PALE_LO = np.array([0, 35, 200], np.uint8)  # bin fill: pale tint of a palette colour
 PALE_HI = np.array([180, 110, 255], np.uint8)
 MIN_OBJECT_AREA_PX = 8
+MIN_NOISY_OBJECT_AREA_PX = 25  # a 3x3 opening leaves specks of 9 px and more
 MIN_AGENT_AREA_PX = 60
 ROI_MARGIN_PX = 2
 # OpenCV hue 0..179: red 0, yellow 30, green 60, cyan 90, blue 120, magenta 150.
@@ -48,6 +51,9 @@ SINGLE_MIN_FILL = 0.70
 BLOCK_MIN_SQUARENESS = 0.008
 SPLIT_MIN_PEAK_RATIO = 0.45
 SPLIT_ITERATIONS = 6
+NOISY_SIGMA = 2.0
+OPEN_KERNEL = np.ones((3, 3), np.uint8)
+NOISY_AGENT_MARGIN_PX = 3  # the opened agent mask loses its blurred rim
 
 
 def _rgb(rgb: np.ndarray) -> np.ndarray:
@@ -181,9 +187,25 @@ def split_blob(blob: Blob, seeds: Sequence[ShapeSeed]) -> list[Detection]:
         if cv2.countNonZero(part) < MIN_OBJECT_AREA_PX:
             continue
         det = _measure(part, cv2.bitwise_and(part, blob.obj_mask), blob.x0, blob.y0,
-                       blob.colour, False, seed.shape)
-        out.append(replace(det, blob=blob))
+                       blob.colour, blob.partial, seed.shape)
+        edge = None
+        if blob.edge_ok is not None:
+            contour = max(cv2.findContours(part, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[0],
+                          key=len)
+            edge = _edge(contour, blob.edge_ok, blob, cv2.subtract(blob.mask, part))
+        out.append(replace(det, blob=blob, edge_px=edge))
     return out
+
+
+def _edge(contour: np.ndarray, edge_ok: np.ndarray, blob: Blob,
+          other: np.ndarray | None = None) -> np.ndarray:
+    """(N, 2) full-frame outline points (contour in the blob's region) that are the object's
+    own edge: where `edge_ok` holds and, when given, not next to `other` (a touching part)."""
+    pts = contour.reshape(-1, 2)
+    keep = edge_ok[pts[:, 1], pts[:, 0]]
+    if other is not None:
+        keep &= cv2.dilate(other, np.ones((3, 3), np.uint8))[pts[:, 1], pts[:, 0]] == 0
+    return (pts[keep] + (blob.x0, blob.y0)).astype(np.float64)
 
 
 def _merge_fragments(dets: list[Detection]) -> list[Detection]:
@@ -222,15 +244,45 @@ def _is_single(contour: np.ndarray, area: float) -> bool:
     return max(a, b) <= SINGLE_MAX_ASPECT * min(a, b) and area >= SINGLE_MIN_FILL * a * b
 
 
+def denoise(rgb: np.ndarray) -> np.ndarray:
+    """A noisy frame made fit for fixed colour thresholds."""
+    return cv2.medianBlur(rgb, 3)
+
+
+def noise_sigma(rgb: np.ndarray) -> float:
+    """Pixel noise of a frame (grey levels), from the median absolute response of the green
+    channel to a Laplacian-difference kernel that cancels flat and linear intensity (Immerkaer
+    1996; the median ignores edges). 0 for a clean rendering."""
+    g = rgb[..., 1].astype(np.float32)
+    k = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
+    r = cv2.filter2D(g, -1, k)[1:-1, 1:-1]
+    return float(np.median(np.abs(r))) / (0.6745 * 6.0)
+
+
 class Detector:
     """Per-frame detection. The agent kind ('hand', 'pusher') is fixed at the first frame that
-    shows one; until then both are looked for."""
+    shows one; until then both are looked for. Whether frames are noisy is decided on the
+    first frame: noisy frames are median-filtered before segmentation."""
 
     def __init__(self) -> None:
         self.agent_kind: str | None = None
+        self.noisy: bool | None = None
+
+    def prepare(self, rgb: np.ndarray) -> np.ndarray:
+        """The frame to segment: itself, or median-filtered when the camera is noisy."""
+        if self.noisy is None:
+            self.noisy = noise_sigma(rgb) > NOISY_SIGMA
+        return denoise(rgb) if self.noisy else rgb
+
+    def in_range(self, hsv: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """Pixels within an HSV box; on noisy frames opened with a 3x3 square, which removes
+        specks and the 1-2 px lines of in-between colours that the camera's blur leaves along
+        every edge (floor and sky, a bin's rim and fill)."""
+        mask = cv2.inRange(hsv, lo, hi)
+        return cv2.morphologyEx(mask, cv2.MORPH_OPEN, OPEN_KERNEL) if self.noisy else mask
 
     def detect(self, rgb: np.ndarray) -> FrameDetections:
-        hsv = cv2.cvtColor(_rgb(rgb), cv2.COLOR_RGB2HSV)
+        hsv = cv2.cvtColor(self.prepare(_rgb(rgb)), cv2.COLOR_RGB2HSV)
         agent, agent_mask = self._agent(hsv, (0, 0))
         return FrameDetections(tuple(self.objects_in(hsv, (0, 0), agent_mask)), agent)
 
@@ -239,25 +291,28 @@ class Detector:
         """Objects in an HSV image (or a region of one at `offset`, in full-frame pixels).
         `agent_mask` (same size) marks agent pixels, so clipped objects get `partial`."""
         ox, oy = offset
-        obj = cv2.inRange(hsv, OBJ_LO, OBJ_HI)
-        white = cv2.inRange(hsv, WHITE_LO, WHITE_HI)
+        min_area = MIN_NOISY_OBJECT_AREA_PX if self.noisy else MIN_OBJECT_AREA_PX
+        obj = self.in_range(hsv, OBJ_LO, OBJ_HI)
+        white = self.in_range(hsv, *((NOISY_WHITE_LO, NOISY_WHITE_HI) if self.noisy
+                                     else (WHITE_LO, WHITE_HI)))
         fg = cv2.bitwise_or(obj, white)  # a marker on a ball's rim must not notch its outline
         contours, _ = cv2.findContours(fg, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
         near_agent = None
         out: list[Detection] = []
         for c in contours:
             x, y, w, h = cv2.boundingRect(c)
-            if w * h < MIN_OBJECT_AREA_PX:
+            if w * h < min_area:
                 continue
             local = c - (x, y)
             filled = np.zeros((h, w), np.uint8)
             cv2.drawContours(filled, [local], -1, 255, -1)
             sub = cv2.bitwise_and(obj[y : y + h, x : x + w], filled)
-            if cv2.countNonZero(sub) < MIN_OBJECT_AREA_PX:
+            if cv2.countNonZero(sub) < min_area:
                 continue
             partial = False
             if agent_mask is not None:
-                near = agent_mask[max(0, y - 1) : y + h + 1, max(0, x - 1) : x + w + 1]
+                m = NOISY_AGENT_MARGIN_PX if self.noisy else 1
+                near = agent_mask[max(0, y - m) : y + h + m, max(0, x - m) : x + w + m]
                 partial = cv2.countNonZero(near) > 0
                 if partial and near_agent is None:
                     hidden = cv2.bitwise_or(agent_mask, white)
@@ -269,32 +324,33 @@ class Detector:
             if counts[order[1]] > max(4, 0.05 * counts[order[0]]):
                 classes = HUE_CLASS[hsv[y : y + h, x : x + w, 0]]
                 for k in order:
-                    if counts[k] < MIN_OBJECT_AREA_PX:
+                    if counts[k] < min_area:
                         break
                     part = np.where((classes == k) & (sub > 0), 255, 0).astype(np.uint8)
                     for pc in cv2.findContours(part, cv2.RETR_EXTERNAL,
                                                cv2.CHAIN_APPROX_NONE)[0]:
                         pf = np.zeros_like(part)
                         cv2.drawContours(pf, [pc], -1, 255, -1)
-                        if cv2.countNonZero(pf) >= MIN_OBJECT_AREA_PX:
+                        if cv2.countNonZero(pf) >= min_area:
                             pieces.append((pf, cv2.bitwise_and(pf, sub), pc, COLOURS[k]))
             else:
                 pieces.append((filled, sub, local, COLOURS[order[0]]))
+            if partial:
+                edge_ok = near_agent[y : y + h, x : x + w] == 0
+                edge_ok[:, :1] &= x > 0
+                edge_ok[:1] &= y > 0
+                edge_ok[:, -1:] &= x + w < obj.shape[1]
+                edge_ok[-1:] &= y + h < obj.shape[0]
             for pf, ps, pc, colour in pieces:
+                mask = cv2.bitwise_and(pf, fg[y : y + h, x : x + w])
+                blob = Blob(colour, mask, ps, x + ox, y + oy, pc + (x + ox, y + oy),
+                            float(cv2.countNonZero(mask)), edge_ok if partial else None)
                 if not partial:
-                    mask = cv2.bitwise_and(pf, fg[y : y + h, x : x + w])
-                    blob = Blob(colour, mask, ps, x + ox, y + oy, pc + (x + ox, y + oy),
-                                float(cv2.countNonZero(mask)))
                     out.extend(replace(d, blob=blob) for d in
                                self._one_or_many(pf, ps, x + ox, y + oy, colour, pc))
                     continue
                 det = _measure(pf, ps, x + ox, y + oy, colour, True)
-                pts = pc.reshape(-1, 2) + (x, y)
-                keep = near_agent[pts[:, 1], pts[:, 0]] == 0
-                keep &= (pts[:, 0] > 0) & (pts[:, 1] > 0)
-                keep &= (pts[:, 0] < obj.shape[1] - 1) & (pts[:, 1] < obj.shape[0] - 1)
-                edge = (pts[keep] + (ox, oy)).astype(np.float64)
-                out.append(replace(det, edge_px=edge))
+                out.append(replace(det, edge_px=_edge(pc, edge_ok, blob), blob=blob))
         return _merge_fragments(out)
 
     def _one_or_many(self, filled, sub, x0, y0, colour, contour) -> list[Detection]:
@@ -304,24 +360,29 @@ class Detector:
 
     def _agent(self, hsv: np.ndarray, offset: tuple[int, int]
                ) -> tuple[Detection | None, np.ndarray | None]:
-        """The largest hand- or pusher-coloured blob, its centre (the palm's for the hand)."""
+        """The largest hand- or pusher-coloured blob, its centre (the palm's for the hand), and
+        the mask of agent pixels (on noisy frames only that blob's)."""
         best: tuple[float, str, np.ndarray, np.ndarray] | None = None
         kinds = (self.agent_kind,) if self.agent_kind else ("hand", "pusher")
         masks = {}
         for kind in kinds:
             lo, hi = (HAND_LO, HAND_HI) if kind == "hand" else (PUSHER_LO, PUSHER_HI)
-            mask = cv2.inRange(hsv, lo, hi)
+            mask = self.in_range(hsv, lo, hi)
             masks[kind] = mask
             for c in cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0]:
                 a = cv2.contourArea(c)
                 if a >= MIN_AGENT_AREA_PX and (best is None or a > best[0]):
                     best = (a, kind, c, mask)
         if best is None:
-            mask = masks[kinds[0]] if len(kinds) == 1 else None
+            mask = masks[kinds[0]] if len(kinds) == 1 and not self.noisy else None
             return None, mask
         _, kind, c, mask = best
         self.agent_kind = kind
         x, y, w, h = cv2.boundingRect(c)
+        if self.noisy:  # elsewhere agent-coloured pixels are blurred edges, not the agent
+            blob = np.zeros_like(mask)
+            cv2.drawContours(blob, [c], -1, 255, -1, offset=(0, 0))
+            mask = cv2.bitwise_and(mask, blob)
         roi = hsv[y : y + h, x : x + w]
         core = cv2.inRange(roi, PALM_LO, HAND_HI) if kind == "hand" else mask[y : y + h, x : x + w]
         m = cv2.moments(core, True)
@@ -344,7 +405,10 @@ def detect_frame(rgb: np.ndarray, camera: CameraModel | None = None,
 def detect_bins(rgb: np.ndarray, camera: CameraModel) -> tuple[BinObservation, ...]:
     """Bins in a frame (the first one): pale-tinted pits, left to right. The floor surface is
     the top row of the pale fill; the interior spans the pale columns."""
-    hsv = cv2.cvtColor(_rgb(rgb), cv2.COLOR_RGB2HSV)
+    rgb = _rgb(rgb)
+    if noise_sigma(rgb) > NOISY_SIGMA:
+        rgb = denoise(rgb)
+    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
     pale = cv2.inRange(hsv, PALE_LO, PALE_HI)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(pale, connectivity=4)
     found = []
@@ -371,7 +435,7 @@ class IncrementalDetector(Detector):
     The changed pixels' bounding box (with a 2 px margin) is grown by every previous
     detection it overlaps, plus the margin, to a fixed point, so an object either lies wholly
     inside the re-examined region or wholly outside it, unchanged; the result equals
-    `Detector.detect`'s. Noisy frames change everywhere and fall back to the full frame.
+    `Detector.detect`'s. Noisy frames change everywhere: they are always seen whole.
     """
 
     def __init__(self, full_frac: float = 0.5) -> None:
@@ -384,7 +448,7 @@ class IncrementalDetector(Detector):
         rgb = _rgb(rgb)
         prev, last = self.prev, self.last
         self.prev = rgb
-        if prev is None or last is None or prev.shape != rgb.shape:
+        if prev is None or last is None or prev.shape != rgb.shape or self.noisy:
             self.last = super().detect(rgb)
             return self.last
         h, w = rgb.shape[:2]
@@ -415,7 +479,7 @@ class IncrementalDetector(Detector):
         if keep_agent:
             agent = last.agent
             lo, hi = (HAND_LO, HAND_HI) if self.agent_kind == "hand" else (PUSHER_LO, PUSHER_HI)
-            mask = cv2.inRange(hsv, lo, hi)
+            mask = self.in_range(hsv, lo, hi)
         else:
             agent, mask = self._agent(hsv, (x0, y0))
         kept = [d for d, ins in zip(last.objects, inside, strict=False) if not ins]

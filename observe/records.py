@@ -21,7 +21,9 @@ class Blob:
     of touching same-colour objects with what the tracker knows. `mask` (uint8, 255 inside) is
     the blob's object and marker pixels and `obj_mask` its object pixels, in a region whose
     top-left pixel is `x0`, `y0`; `contour` (N, 1, 2) int32 is its outline in full-frame
-    pixels. Compared by identity."""
+    pixels. A blob the agent clips has `edge_ok`, a bool mask of the pixels where an outline
+    point is the objects' own edge (not next to the agent, a marker or the image border).
+    Compared by identity."""
 
     colour: str
     mask: np.ndarray
@@ -30,6 +32,11 @@ class Blob:
     y0: int
     contour: np.ndarray
     area_px: float
+    edge_ok: np.ndarray | None = None
+
+    @property
+    def partial(self) -> bool:
+        return self.edge_ok is not None
 
 
 @dataclass(frozen=True)
@@ -42,7 +49,7 @@ class Detection:
     `size_px` is a ball's diameter or a block's side. `partial` means the agent clips it;
     then `edge_px` (N, 2) holds the outline points not next to the agent, for the tracker to
     fit the object's known size to. `marker_xy_px` is a ball's marker centre when seen.
-    `blob` is the whole blob an unclipped detection was cut from (itself when not cut).
+    `blob` is the whole blob a detection was cut from (itself when not cut).
     """
 
     colour: str

@@ -31,7 +31,7 @@ SIZE_SAMPLES = 31
 BLOB_MARGIN_FRAC = 0.25  # a track predicted this far outside a blob (times its size) ...
 BLOB_MARGIN_PX = 2.0  # ... plus this may still be in it
 BLOB_OUTSIDE_COST = 0.02  # area-error equivalent of taking a track predicted outside
-BLOB_MAX_AREA_ERR = 0.3
+BLOB_MAX_AREA_RATIO = 1.4  # a blob bigger than its tracks' areas allow holds an unknown
 
 
 @dataclass(frozen=True)
@@ -69,17 +69,26 @@ class _Track:
     last_frame: int
     vx: float = 0.0
     vy: float = 0.0
-    sizes: list[float] = field(default_factory=list)
-    size: float = 0.0
+    areas: list[float] = field(default_factory=list)
+    area: float = 0.0
+    size: float = 0.0  # ball diameter or block side from the median area; 0 before a clean view
+    ball_votes: int = 0
+    votes: int = 0
     angle: float = math.nan
     carry_offset: tuple[float, float] | None = None
     rows: dict[int, tuple[float, float, float, bool]] = field(default_factory=dict)
 
-    def add_size(self, size_px: float) -> None:
-        """The median of the first `SIZE_SAMPLES` clean measurements."""
-        if len(self.sizes) < SIZE_SAMPLES:
-            self.sizes.append(size_px)
-            self.size = float(np.median(self.sizes))
+    def add_whole(self, det: Detection) -> None:
+        """A clean, whole view: a vote for its shape class and, among the first
+        `SIZE_SAMPLES`, an area sample (the size is the median area's)."""
+        self.votes += 1
+        self.ball_votes += det.shape == "ball"
+        self.shape = "ball" if 2 * self.ball_votes > self.votes else "block"
+        if len(self.areas) < SIZE_SAMPLES:
+            self.areas.append(det.area_px)
+            self.area = float(np.median(self.areas))
+        self.size = (2.0 * math.sqrt(self.area / math.pi) if self.shape == "ball"
+                     else math.sqrt(self.area))
 
 
 def fit_circle(points: np.ndarray) -> tuple[np.ndarray, float] | None:
@@ -191,11 +200,21 @@ class Tracker:
         if not blobs or not self.tracks:
             return objs
         cache, self._split_cache = self._split_cache, {}
+        by_colour: dict[str, list[tuple[int, tuple[float, float], float]]] = {}
+        for i, tr in enumerate(self.tracks):
+            if tr.size > 0:
+                by_colour.setdefault(tr.colour, []).append(
+                    (i, self._predict(tr, agent), BLOB_MARGIN_FRAC * tr.size + BLOB_MARGIN_PX))
         taken: set[int] = set()
         out: list[Detection] = [d for d in objs if d.blob is None]
         for members in blobs.values():
             blob = objs[members[0]].blob
-            chosen = self._tracks_in(blob, agent, taken)
+            preds = _near_box(blob, by_colour.get(blob.colour, ()), taken)
+            if len(members) == 1 and len(preds) <= 1:  # one object seen, at most one expected
+                taken.update(i for i, _ in preds)
+                out.append(objs[members[0]])
+                continue
+            chosen = self._tracks_in(blob, preds)
             old = cache.get(id(blob))
             if old is not None and old[0] is blob and old[1] == chosen:
                 parts = old[2]
@@ -215,32 +234,33 @@ class Tracker:
             out.extend(parts)
         return tuple(out)
 
-    def _tracks_in(self, blob: Blob, agent: tuple[float, float] | None, taken: set[int]
+    def _tracks_in(self, blob: Blob, preds: list[tuple[int, tuple[float, float]]]
                    ) -> tuple[int, ...]:
         """Tracks of the blob's colour predicted inside it (or near its outline) whose known
-        areas best add up to the blob's area; () when no subset comes close."""
+        areas best add up to the blob's area; () when even they leave much of it unexplained
+        (a blob may look smaller than its objects: noise, occlusion). For a blob the
+        agent clips: all those tracks when there are at least two."""
         near, depth = [], []
-        for i, tr in enumerate(self.tracks):
-            if i in taken or tr.colour != blob.colour or tr.size <= 0:
-                continue
-            px, py = self._predict(tr, agent)
+        for i, (px, py) in preds:
+            tr = self.tracks[i]
             dist = cv2.pointPolygonTest(blob.contour, (float(px), float(py)), True)
             if dist >= -(BLOB_MARGIN_FRAC * tr.size + BLOB_MARGIN_PX):
                 near.append(i)
                 depth.append(dist)
+        if blob.partial:  # part of the blob is hidden: its area says nothing
+            return tuple(near) if len(near) >= 2 else ()
         if not near:
             return ()
-        areas = [self.tracks[i].size ** 2 * (math.pi / 4 if self.tracks[i].shape == "ball"
-                                             else 1.0) for i in near]
-        best, best_cost = (), math.inf
+        areas = [self.tracks[i].area for i in near]
+        best, best_cost, best_area = (), math.inf, 0.0
         for n in range(1, len(near) + 1):
             for subset in combinations(range(len(near)), n):
-                err = abs(blob.area_px - sum(areas[a] for a in subset)) / blob.area_px
+                area = sum(areas[a] for a in subset)
                 inside = sum(1 for a in subset if depth[a] > 0)
-                cost = err + BLOB_OUTSIDE_COST * (n - inside)
+                cost = abs(blob.area_px - area) / blob.area_px + BLOB_OUTSIDE_COST * (n - inside)
                 if cost < best_cost:
-                    best, best_cost = tuple(near[a] for a in subset), cost
-        return best if best_cost < BLOB_MAX_AREA_ERR else ()
+                    best, best_cost, best_area = tuple(near[a] for a in subset), cost, area
+        return best if blob.area_px <= BLOB_MAX_AREA_RATIO * best_area else ()
 
     def _associate(self, objs: tuple[Detection, ...], agent: tuple[float, float] | None
                    ) -> dict[int, Detection]:
@@ -306,7 +326,7 @@ class Tracker:
             if d.partial:
                 d = refine_partial(d, tr.shape, tr.size, tr.angle)
             elif d.blob is None or d.area_px >= d.blob.area_px - 0.5:
-                tr.add_size(d.size_px)
+                tr.add_whole(d)
             x, y = d.xy_px
             gap = self.frame - tr.last_frame
             if gap > 0:
@@ -349,6 +369,15 @@ class Tracker:
             camera=self.camera,
             bins=self.bins,
         )
+
+
+def _near_box(blob: Blob, preds: Iterable[tuple[int, tuple[float, float], float]],
+              taken: set[int]) -> list[tuple[int, tuple[float, float]]]:
+    """The tracks (index, predicted centre, margin) not yet given to a blob that are
+    predicted within their margin of the blob's bounding box."""
+    h, w = blob.mask.shape
+    return [(i, (px, py)) for i, (px, py), m in preds if i not in taken
+            and blob.x0 - m <= px <= blob.x0 + w + m and blob.y0 - m <= py <= blob.y0 + h + m]
 
 
 def _forward_fill(xy: np.ndarray) -> np.ndarray:

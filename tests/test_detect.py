@@ -7,10 +7,18 @@ import math
 import numpy as np
 import pytest
 
-from observe.detect import Detector, IncrementalDetector, detect_bins, detect_frame
+from observe.detect import (
+    Detector,
+    IncrementalDetector,
+    ShapeSeed,
+    detect_bins,
+    detect_frame,
+    noise_sigma,
+    split_blob,
+)
 from world.errors import ImitateError
 from world.physics import Physics
-from world.render import Renderer
+from world.render import Renderer, apply_effects
 from world.spec import BinSpec, HandSpec, ObjectSpec, SceneSpec
 
 HAND_AWAY = HandSpec(x_m=3.5, y_m=2.0)
@@ -123,3 +131,56 @@ def test_incremental_detection_equals_full_detection():
 def test_bad_frame_is_rejected():
     with pytest.raises(ImitateError, match="uint8 RGB"):
         detect_frame(np.zeros((10, 10), np.uint8))
+
+
+def test_a_pile_of_one_colour_is_cut_by_the_objects_the_tracker_expects():
+    """A 2x2 pile of touching red balls fills its box like one object; seeded with the
+    known shapes and sizes at positions 2 px off, the cut recovers every centre."""
+    r, gap = 0.06, 0.001
+    objs = [
+        ObjectSpec("a", "ball", "red", 1.6, 0.86, size_m=2 * r),
+        ObjectSpec("b", "ball", "red", 1.6 + 2 * r + gap, 0.86, size_m=2 * r, angle_rad=2.0),
+        ObjectSpec("c", "ball", "red", 1.6, 0.86 + 2 * r + gap, size_m=2 * r, angle_rad=-1.0),
+        ObjectSpec("d", "ball", "red", 1.6 + 1.8 * r + gap, 0.86 + 1.8 * r + gap,
+                   size_m=1.6 * r, angle_rad=1.0),
+    ]
+    rgb, cam = _render(_scene(objs))
+    (blob_det,) = {id(d.blob): d for d in Detector().detect(rgb).objects}.values()
+    blob = blob_det.blob
+    rng = np.random.default_rng(1)
+    seeds = []
+    for o in objs:
+        uv = cam.to_px(np.array([o.x_m, o.y_m])) + rng.uniform(-2.0, 2.0, 2)
+        seeds.append(ShapeSeed(o.shape, o.size_m * cam.px_per_m, (uv[0], uv[1]), 0.0))
+    parts = split_blob(blob, seeds)
+    assert len(parts) == 4
+    for o, d in zip(objs, parts, strict=True):
+        uv = cam.to_px(np.array([o.x_m, o.y_m]))
+        assert math.hypot(d.xy_px[0] - uv[0], d.xy_px[1] - uv[1]) < 0.5
+        assert d.shape == o.shape and d.blob is blob
+
+
+def test_noisy_frames_give_the_same_objects():
+    """Camera noise sigma 8 plus blur: the frame is found noisy and filtered, and the same
+    objects come out (no specks, no split by the blurred marker, bins found). Shape classes
+    are not asserted: on noisy frames a small ball can look square (the tracker votes)."""
+    objs = [
+        ObjectSpec("a", "ball", "green", 1.5, 0.88, angle_rad=-1.4),
+        ObjectSpec("b", "block", "yellow", 2.0, 0.88),
+        ObjectSpec("c", "ball", "red", 2.6, 0.86, size_m=0.12, angle_rad=-1.6),
+    ]
+    spec = _scene(objs).with_camera(noise_sigma=8.0, blur_sigma_px=1.0)
+    physics = Physics(spec, "hand")
+    renderer = Renderer(spec)
+    rgb, _ = renderer.render(physics)
+    noisy = apply_effects(rgb, spec.camera, np.random.default_rng(0))
+    assert noise_sigma(noisy) == pytest.approx(8.0, rel=0.2) and noise_sigma(rgb) == 0.0
+    det = Detector()
+    dets = det.detect(noisy).objects
+    assert det.noisy
+    assert sorted(d.colour for d in dets) == sorted(o.colour for o in objs)
+    for o in objs:
+        uv = renderer.camera.to_px(np.array([o.x_m, o.y_m]))
+        d = _nearest(dets, uv)
+        assert math.hypot(d.xy_px[0] - uv[0], d.xy_px[1] - uv[1]) < 1.5
+    assert [b.colour for b in detect_bins(noisy, renderer.camera)] == ["red", "blue"]

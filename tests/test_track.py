@@ -11,8 +11,10 @@ import pytest
 from observe.metrics import tracking_scores
 from observe.track import fit_circle, fit_square, track
 from world.controllers import hand_to, hand_wait
+from world.demonstrator import run_demonstration
 from world.episode import run_episode
 from world.errors import ImitateError
+from world.generate import generate_scene
 from world.spec import BinSpec, HandSpec, ObjectSpec, SceneSpec
 
 
@@ -140,3 +142,18 @@ def test_empty_input_is_an_error(episode):
         track(episode.frames[:0], episode.camera, episode.frame_period_s)
     with pytest.raises(ImitateError, match="frame_period_s"):
         track(episode.frames[:2], episode.camera, 0.0)
+
+
+def test_a_pile_of_one_colour_in_a_bin_keeps_one_track_per_object():
+    """Sort seed 13: four cyan objects (balls and blocks) end piled in the cyan bin, touching.
+    Cutting the pile's blob by the tracks that entered it keeps every identity (a cut by the
+    blob's shape alone scored MOTA 0.89, IDF1 0.77 here)."""
+    spec = generate_scene("sort", 13, 5)
+    episode = run_demonstration(spec, 13)
+    tracks = track(episode.frames, episode.camera, episode.frame_period_s)
+    assert tracks.n_tracks == 5
+    s = tracking_scores(tracks, episode.truth, episode.camera)
+    assert s.id_switches == 0 and s.misses == 0 and s.false_positives == 0
+    assert s.position_error_px < 0.5
+    cyan_bin = [b.colour for b in tracks.bins].index("cyan")
+    assert (tracks.in_bin[-1] == cyan_bin).sum() == 4
