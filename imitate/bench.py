@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 
 import correspond.bench
+import observe.bench
 from world.demonstrator import demonstration_script, run_demonstration
 from world.generate import generate_scene
 from world.physics import Physics
@@ -67,6 +68,7 @@ BENCHMARKS: dict[str, Callable[[bool], float]] = {
     "learn_iteration_seconds": correspond.bench.learn_iteration_seconds,
     "sim_render_fps": sim_render_fps,
     "sim_render_truth_fps": sim_render_truth_fps,
+    "perception_fps": observe.bench.perception_fps,
 }
 
 

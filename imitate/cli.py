@@ -17,6 +17,7 @@ COMMANDS = (
     "imitate.cmd_demo",
     "imitate.cmd_bench",
     "imitate.cmd_learn",
+    "imitate.cmd_observe",
 )
 
 

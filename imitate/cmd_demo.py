@@ -12,12 +12,16 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from imitate.args import float_in, input_file, int_in, output_path
+from imitate.cmd_observe import observe_report
 from imitate.files import write_json_atomic
+from observe.io import recorded_truth
+from observe.log import log_observation, observe_blueprint
+from observe.pipeline import observe_frames, score, truth_alignment
 from world.demonstrator import run_demonstration
 from world.episode import Episode
 from world.errors import ImitateError
 from world.generate import MAX_OBJECTS, generate_scene
-from world.record import save_episode
+from world.record import log_episode, recording_id_for, save_episode, write_recording
 from world.spec import TASKS, SceneSpec, load_scene
 
 DEFAULT_OBJECTS = 3
@@ -43,6 +47,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="Rerun recording to write")
     p.add_argument("--report", type=output_path(".json"), metavar="PATH.json",
                    help="JSON report to write (task, seed, frames, duration_s, success, ...)")
+    p.add_argument("--observe", action="store_true",
+                   help="also run perception on the frames and write its output into the same "
+                   "recording (the report gains the `imitate observe` keys under `observe`)")
     p.set_defaults(run=run)
 
 
@@ -87,6 +94,24 @@ def report_of(episode: Episode, out: str, wall_s: float) -> dict[str, Any]:
     }
 
 
+def observe_episode(episode: Episode, out: Path) -> dict[str, Any]:
+    """Perceive the episode's frames, score them against its truth as a recording holds it,
+    and write episode and observation into one recording; returns the observe report keys."""
+    obs = observe_frames(episode.frames, episode.camera, episode.frame_period_s)
+    truth = recorded_truth(episode)
+    scores = score(obs, truth.xy_px, truth.labels)
+    alignment = truth_alignment(obs, truth.xy_px)
+
+    def log(rec) -> None:
+        log_episode(episode, rec)
+        log_observation(rec, obs, scores, alignment)
+
+    blueprint = observe_blueprint(obs.tracks.track_ids, True)
+    write_recording(out, recording_id_for(episode), f"{episode.spec.task} seed {episode.seed}",
+                    blueprint, log)
+    return observe_report(obs, scores)
+
+
 def run(args: argparse.Namespace) -> int:
     if args.report is not None and args.report.resolve() == args.out.resolve():
         raise ImitateError("--report and --out name the same file; give two paths")
@@ -105,9 +130,16 @@ def run(args: argparse.Namespace) -> int:
                                     progress=lambda n: bar.update(job, completed=n))
         wall_s = time.perf_counter() - start
         bar.update(job, total=episode.n_frames, completed=episode.n_frames)
-        bar.add_task("write recording", total=None)
-        save_episode(episode, args.out)
+        observed = None
+        if args.observe:
+            bar.add_task("perceive frames", total=None)
+            observed = observe_episode(episode, args.out)
+        else:
+            bar.add_task("write recording", total=None)
+            save_episode(episode, args.out)
     report = report_of(episode, str(args.out), wall_s)
+    if observed is not None:
+        report["observe"] = observed
     if args.report is not None:
         write_json_atomic(args.report, report)
     print_summary(report, args.report)
@@ -126,6 +158,11 @@ def print_summary(report: dict[str, Any], report_path: Path | None) -> None:
         ("recording", escape(report["out"])),
         ("view it with", escape(f"rerun {report['out']}")),
     ]
+    if "observe" in report:
+        o = report["observe"]
+        rows.insert(-2, ("perception", f"{o['frames_per_second']:.0f} frames/s, tracking MOTA "
+                                       f"{o['tracking']['mota']:.3f}, "
+                                       f"{o['demonstration_states']} time slices"))
     if report_path is not None:
         rows.append(("report", escape(str(report_path))))
     console = Console(soft_wrap=True)

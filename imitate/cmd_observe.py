@@ -1,0 +1,141 @@
+"""`imitate observe`: perception on the frames of a recording, written to a recording that
+stands alone (frames, the input's truth, everything perception produced) plus a JSON report."""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import uuid
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+from rich.markup import escape
+from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+
+from imitate.args import output_path
+from imitate.files import write_json_atomic
+from observe.io import RecordedEpisode, RecordedTruth, read_recording
+from observe.log import log_observation, log_recorded, observe_blueprint, scores_dict
+from observe.pipeline import Observation, Scores, observe_frames, score, truth_alignment
+from world.errors import ImitateError
+from world.record import write_recording
+
+_NAMESPACE = uuid.UUID("0b9a3c55-7d2e-4f61-8a0e-3c1d2b4e6f70")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "observe",
+        help="run perception on the frames of an .rrd recording; write the result as an .rrd",
+        description="Read the camera frames back from a recording (with rerun's reader), run "
+        "detection, tracking, fluents, behaviour segmentation and time slicing on them, score "
+        "them against the recording's ground truth when it has one, and write a recording "
+        "holding the frames, that truth and everything perception produced.",
+    )
+    p.add_argument("input", type=Path, metavar="IN.rrd", help="recording to observe")
+    p.add_argument("--out", type=output_path(".rrd"), required=True, metavar="OUT.rrd",
+                   help="Rerun recording to write")
+    p.add_argument("--report", type=output_path(".json"), metavar="REPORT.json",
+                   help="JSON report to write (frames, speed, scores, demonstration states)")
+    p.set_defaults(run=run)
+
+
+def recording_id_for_file(path: Path) -> str:
+    """A recording id fixed by the input file's bytes: same input, same id."""
+    digest = hashlib.sha256()
+    with path.open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return str(uuid.uuid5(_NAMESPACE, digest.hexdigest()))
+
+
+def score_truth(obs: Observation, truth: RecordedTruth | None) -> Scores | None:
+    if truth is None:
+        return None
+    return score(obs, truth.xy_px, truth.labels if truth.has_labels else None)
+
+
+def observe_report(obs: Observation, scores: Scores | None) -> dict[str, Any]:
+    """The report keys of an observation: speed (perception only), scores, model, objects."""
+    tracks = obs.tracks
+    report: dict[str, Any] = {
+        "frames": obs.n_frames,
+        "frames_per_second": round(obs.n_frames / max(obs.seconds, 1e-9), 1),
+        "stage_seconds": {k: round(v, 4) for k, v in obs.stage_seconds.items()},
+        "observe_seconds": round(obs.seconds, 4),
+        "demonstration_states": obs.model.n_slices,
+        "objects": [
+            {"track_id": int(tid), "colour": tracks.colour[k], "shape": tracks.shape[k],
+             "frames_seen": int(tracks.visible[:, k].sum()),
+             "final_bin": (tracks.bins[b].colour if (b := int(tracks.in_bin[-1, k])) >= 0
+                           else None)}
+            for k, tid in enumerate(tracks.track_ids)
+        ],
+    }
+    if scores is not None:
+        report.update(scores_dict(scores))
+    return report
+
+
+def observe_recorded(recorded: RecordedEpisode, out: Path) -> tuple[Observation, Scores | None]:
+    """Perceive a recording read back, score it against its truth, write the observed one."""
+    obs = observe_frames(recorded.frames, recorded.camera, recorded.frame_period_s)
+    truth = recorded.truth
+    scores = score_truth(obs, truth)
+    alignment = truth_alignment(obs, truth.xy_px) if truth is not None else None
+
+    def log(rec) -> None:
+        log_recorded(rec, recorded)
+        log_observation(rec, obs, scores, alignment)
+
+    write_recording(out, recording_id_for_file(recorded.path), f"observe {recorded.path.name}",
+                    observe_blueprint(obs.tracks.track_ids, truth is not None), log)
+    return obs, scores
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.report is not None and args.report.resolve() == args.out.resolve():
+        raise ImitateError("--report and --out name the same file; give two paths")
+    if args.input.resolve() == args.out.resolve():
+        raise ImitateError("--out names the input recording; give another path for the output")
+    with Progress(SpinnerColumn(), TextColumn(f"[bold]observe[/] {escape(str(args.input))}: "
+                                              "{task.description}"),
+                  TimeElapsedColumn(), console=Console(stderr=True), transient=True) as bar:
+        job = bar.add_task("read recording", total=None)
+        recorded = read_recording(args.input)
+        bar.update(job, description="perceive and write recording")
+        obs, scores = observe_recorded(recorded, args.out)
+    report = {"input": str(args.input), **observe_report(obs, scores), "out": str(args.out)}
+    if args.report is not None:
+        write_json_atomic(args.report, report)
+    print_summary(report, args.report)
+    return 0
+
+
+def print_summary(report: dict[str, Any], report_path: Path | None) -> None:
+    """A few `key: value` lines; paths are never wrapped or cut, so they can be copied."""
+    rows = [
+        ("frames", str(report["frames"])),
+        ("speed", f"{report['frames_per_second']:.0f} frames/s (perception, file I/O aside)"),
+        ("tracks", ", ".join(f"{o['track_id']} {o['colour']} {o['shape']}"
+                             for o in report["objects"]) or "none"),
+        ("demonstration", f"{report['demonstration_states']} time slices"),
+    ]
+    if "tracking" in report:
+        t = report["tracking"]
+        rows.append(("tracking", f"MOTA {t['mota']:.3f}, IDF1 {t['idf1']:.3f}, "
+                                 f"{t['id_switches']} ID switches, "
+                                 f"{t['position_error_px']:.2f} px error"))
+    if "segmentation" in report:
+        s = report["segmentation"]
+        rows.append(("segmentation", f"frame accuracy {s['frame_accuracy']:.3f}, "
+                                     f"change-point F1 {s['changepoint_f1']:.3f}"))
+    rows += [("recording", escape(report["out"])),
+             ("view it with", escape(f"rerun {report['out']}"))]
+    if report_path is not None:
+        rows.append(("report", escape(str(report_path))))
+    console = Console(soft_wrap=True)
+    console.print("[bold]imitate observe[/]")
+    for key, value in rows:
+        console.print(f"  [bold]{key + ':':<18}[/]{value}")

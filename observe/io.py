@@ -1,0 +1,330 @@
+"""Reading a recording back: frames, scene, camera model and ground truth from an `.rrd` file.
+
+Only rerun's own reader (`rerun.chunk.RrdReader`) touches the file. Frames come from the
+`camera/image` PNG blobs on the `frame` timeline; the scene from the `world/scene` text
+document; truth (when the recording has it) from the DESIGN.md paths `world/truth/objects/<name>`
+(pixel points, logged only where at least a third of the object is visible) and
+`world/truth/behaviours/<name>` (a TextLog at each label change, text starting with the label).
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pyarrow as pa
+from rerun.chunk import RrdReader
+
+from world.camera import CameraModel
+from world.episode import Episode
+from world.errors import ImitateError
+from world.record import BEHAVIOURS_PATH, IMAGE_PATH, OBJECTS_PATH, SCENE_PATH
+from world.render import camera_for
+from world.spec import SceneSpec, scene_from_dict
+from world.truth import MIN_VISIBLE_FRAC
+from world.vocabulary import Behaviour
+
+DEFAULT_PX_PER_M = 100.0
+AGENT_NAMES = ("hand", "pusher")
+_CONTENT = (
+    f"/{IMAGE_PATH}",
+    f"/{SCENE_PATH}",
+    f"/{OBJECTS_PATH}/**",
+    f"/{BEHAVIOURS_PATH}/**",
+)
+
+
+@dataclass(frozen=True)
+class RecordedTruth:
+    """Ground truth as a recording holds it, per frame, in pixels.
+
+    `xy_px` (T, N, 2) is NaN where the object was not logged (less than a third visible);
+    `labels` (T, N) are `Behaviour` codes carried forward from each logged change (-1 before
+    the first, or for an object without a behaviour log). `agent_xy_px` (T, 2) is NaN where
+    the agent was not logged (or there is none).
+    """
+
+    names: tuple[str, ...]
+    xy_px: np.ndarray
+    labels: np.ndarray
+    agent: str
+    agent_xy_px: np.ndarray
+    behaviour_texts: tuple[tuple[tuple[int, str], ...], ...]  # per object: (frame, text)
+
+    @property
+    def has_labels(self) -> bool:
+        return bool(self.labels.size) and bool((self.labels >= 0).all())
+
+
+@dataclass(frozen=True)
+class RecordedEpisode:
+    """What perception may use from a recording (frames, camera, frame period) and, apart,
+    what only scoring may use (truth). `spec` is None when the recording has no scene doc."""
+
+    path: Path
+    frames: np.ndarray  # (T, H, W, 3) uint8 RGB
+    spec: SceneSpec | None
+    camera: CameraModel
+    frame_period_s: float
+    truth: RecordedTruth | None
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.frames.shape[0])
+
+
+def _fail(path: Path, why: str, fix: str) -> ImitateError:
+    return ImitateError(f"cannot read recording {str(path)!r}: {why}; {fix}")
+
+
+def _chunks(path: Path) -> list:
+    if not path.exists():
+        raise _fail(path, "the file does not exist", "give the path of an .rrd file, e.g. one "
+                    "written by `imitate demo`")
+    if not path.is_file():
+        raise _fail(path, "it is not a file", "give the path of an .rrd file")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # a footer-less (legacy) file is still readable
+            reader = RrdReader(path)
+            if not reader.recordings():
+                raise _fail(path, "it holds no recording", "record one with `imitate demo`")
+            try:
+                stream = reader.store().stream()  # from the footer's manifest: loads only these
+            except (ValueError, RuntimeError):
+                stream = reader.stream()  # a file without a manifest is scanned whole
+            return stream.filter(content=list(_CONTENT)).to_chunks()
+    except (RuntimeError, OSError) as exc:
+        detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise _fail(path, f"it is not a readable Rerun .rrd file ({detail})",
+                    "give an .rrd file written by Rerun (e.g. by `imitate demo`); if it was "
+                    "cut short, record it again") from None
+
+
+def _column(batch: pa.RecordBatch, name: str) -> pa.Array | None:
+    i = batch.schema.get_field_index(name)
+    return None if i < 0 else batch.column(i)
+
+
+def _frames_column(batch: pa.RecordBatch) -> np.ndarray | None:
+    col = _column(batch, "frame")
+    return None if col is None else col.to_numpy(zero_copy_only=False).astype(np.int64)
+
+
+def _first_values(col: pa.Array) -> list:
+    """The first instance of each row of a list column (None for empty or null rows)."""
+    return [row[0] if row else None for row in col.to_pylist()]
+
+
+def _decode(path: Path, frame: int, blob: bytes) -> np.ndarray:
+    img = cv2.imdecode(np.frombuffer(blob, np.uint8), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise _fail(path, f"the camera/image at frame {frame} is not a decodable image",
+                    "record it again")
+    if img.ndim == 2:
+        return cv2.cvtColor(img, cv2.COLOR_GRAY2RGB)
+    if img.shape[2] == 4:
+        return cv2.cvtColor(img, cv2.COLOR_BGRA2RGB)
+    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+def _blobs(batch: pa.RecordBatch) -> list[bytes | None]:
+    """Each row's first blob as bytes, straight from the Arrow buffers."""
+    col = _column(batch, "EncodedImage:blob")
+    if col is None:
+        return [None] * batch.num_rows
+    out: list[bytes | None] = []
+    for row in col:
+        inner = row.values if row.is_valid else None
+        if inner is None or len(inner) == 0:
+            out.append(None)
+            continue
+        out.append(inner[0].values.to_numpy(zero_copy_only=False).tobytes())
+    return out
+
+
+def _read_frames(path: Path, images: list[pa.RecordBatch]) -> tuple[np.ndarray, np.ndarray]:
+    """(T, H, W, 3) RGB frames in frame order and the `time` of each (seconds, NaN if absent)."""
+    by_frame: dict[int, tuple[bytes, float]] = {}
+    for batch in images:
+        frames = _frames_column(batch)
+        if frames is None:
+            continue
+        time_col = _column(batch, "time")
+        times = (time_col.to_numpy(zero_copy_only=False).astype("timedelta64[ns]")
+                 .astype(np.int64) * 1e-9
+                 if time_col is not None else np.full(len(frames), np.nan))
+        for f, t, blob in zip(frames, times, _blobs(batch), strict=True):
+            if blob is not None:
+                by_frame[int(f)] = (blob, float(t))
+    if not by_frame:
+        raise _fail(path, f"it has no {IMAGE_PATH} frames on the `frame` timeline",
+                    "observe a recording that holds camera frames, e.g. one written by "
+                    "`imitate demo`")
+    order = sorted(by_frame)
+    if order != list(range(len(order))):
+        raise _fail(path, f"its {IMAGE_PATH} frames are numbered {order[0]}..{order[-1]} with "
+                    f"gaps or an offset ({len(order)} frames)",
+                    "log one image per frame from frame 0 on")
+    decoded = [_decode(path, f, by_frame[f][0]) for f in order]
+    shape = decoded[0].shape
+    if any(d.shape != shape for d in decoded):
+        raise _fail(path, "its camera images differ in size", "log frames of one size")
+    return np.stack(decoded), np.array([by_frame[f][1] for f in order])
+
+
+def _read_spec(path: Path, docs: list[pa.RecordBatch]) -> SceneSpec | None:
+    for batch in docs:
+        col = _column(batch, "TextDocument:text")
+        if col is None:
+            continue
+        for text in _first_values(col):
+            if text is None:
+                continue
+            try:
+                return scene_from_dict(json.loads(text))
+            except (json.JSONDecodeError, ImitateError) as exc:
+                raise _fail(path, f"its {SCENE_PATH} document is not a valid scene ({exc})",
+                            "record it again with `imitate demo`") from None
+    return None
+
+
+def _label_code(text: str) -> int:
+    """The `Behaviour` code a truth TextLog starts with ('carried: ...' -> carried)."""
+    word = text.split(":", 1)[0].strip().split(" ", 1)[0]
+    try:
+        return int(Behaviour[word])
+    except KeyError:
+        return -1
+
+
+def _read_truth(points: dict[str, list[pa.RecordBatch]], logs: dict[str, list[pa.RecordBatch]],
+                spec: SceneSpec | None, n_frames: int) -> RecordedTruth | None:
+    if not points:
+        return None
+    if spec is not None:
+        spec_names = [o.name for o in spec.objects]
+        names = [n for n in spec_names if n in points]
+        names += sorted(n for n in points if n not in spec_names and n not in AGENT_NAMES)
+    else:
+        names = sorted(n for n in points if n not in AGENT_NAMES)
+    agents = [n for n in AGENT_NAMES if n in points]
+    agent = agents[0] if agents else "none"
+
+    def xy_of(name: str) -> np.ndarray:
+        xy = np.full((n_frames, 2), np.nan)
+        for batch in points.get(name, ()):
+            frames, col = _frames_column(batch), _column(batch, "Points2D:positions")
+            if frames is None or col is None:
+                continue
+            for f, p in zip(frames, _first_values(col), strict=True):
+                if p is not None and 0 <= f < n_frames:
+                    xy[f] = p
+        return xy
+
+    labels = np.full((n_frames, len(names)), -1, np.int8)
+    texts: list[tuple[tuple[int, str], ...]] = []
+    for i, name in enumerate(names):
+        changes: list[tuple[int, str]] = []
+        for batch in logs.get(name, ()):
+            frames, col = _frames_column(batch), _column(batch, "TextLog:text")
+            if frames is None or col is None:
+                continue
+            changes += [(int(f), t) for f, t in zip(frames, _first_values(col), strict=True)
+                        if t is not None and 0 <= f < n_frames]
+        changes.sort(key=lambda c: c[0])
+        for f, text in changes:
+            labels[f:, i] = _label_code(text)
+        texts.append(tuple(changes))
+    xy = (np.stack([xy_of(n) for n in names], axis=1) if names
+          else np.full((n_frames, 0, 2), np.nan))
+    return RecordedTruth(
+        names=tuple(names),
+        xy_px=xy,
+        labels=labels,
+        agent=agent,
+        agent_xy_px=xy_of(agent) if agents else np.full((n_frames, 2), np.nan),
+        behaviour_texts=tuple(texts),
+    )
+
+
+def _frame_period_s(path: Path, spec: SceneSpec | None, times_s: np.ndarray) -> float:
+    if spec is not None:
+        return spec.physics.frame_period_s
+    ok = np.isfinite(times_s)
+    if ok.sum() >= 2:
+        idx = np.flatnonzero(ok)
+        period = (times_s[idx[-1]] - times_s[idx[0]]) / (idx[-1] - idx[0])
+        if period > 0:
+            return float(period)
+    raise _fail(path, "its frame period is unknown (no scene document and fewer than two "
+                "frames on the `time` timeline)", "log frames on the `time` timeline too")
+
+
+def read_recording(path: str | Path) -> RecordedEpisode:
+    """Frames (decoded from PNG, frame order), scene, camera and truth of a recording."""
+    path = Path(path)
+    images: list[pa.RecordBatch] = []
+    docs: list[pa.RecordBatch] = []
+    points: dict[str, list[pa.RecordBatch]] = {}
+    logs: dict[str, list[pa.RecordBatch]] = {}
+    for chunk in _chunks(path):
+        entity = chunk.entity_path.lstrip("/")
+        batch = chunk.to_record_batch()
+        if entity == IMAGE_PATH:
+            images.append(batch)
+        elif entity == SCENE_PATH:
+            docs.append(batch)
+        elif entity.startswith(OBJECTS_PATH + "/"):
+            points.setdefault(entity[len(OBJECTS_PATH) + 1 :], []).append(batch)
+        elif entity.startswith(BEHAVIOURS_PATH + "/"):
+            logs.setdefault(entity[len(BEHAVIOURS_PATH) + 1 :], []).append(batch)
+    frames, times_s = _read_frames(path, images)
+    spec = _read_spec(path, docs)
+    t_n, h, w = frames.shape[:3]
+    if spec is not None:
+        camera = camera_for(spec)
+        if (camera.width_px, camera.height_px) != (w, h):
+            raise _fail(path, f"its frames are {w}x{h} px but its scene's camera is "
+                        f"{camera.width_px}x{camera.height_px} px", "record it again")
+    else:
+        camera = CameraModel(w, h, DEFAULT_PX_PER_M, 0.0, h / DEFAULT_PX_PER_M)
+    return RecordedEpisode(
+        path=path,
+        frames=frames,
+        spec=spec,
+        camera=camera,
+        frame_period_s=_frame_period_s(path, spec, times_s),
+        truth=_read_truth(points, logs, spec, t_n),
+    )
+
+
+def _as_logged(xy_px: np.ndarray) -> np.ndarray:
+    """Pixel points as a recording stores them (Points2D positions are float32)."""
+    return xy_px.astype(np.float32).astype(np.float64)
+
+
+def recorded_truth(episode: Episode) -> RecordedTruth:
+    """An episode's truth as its recording holds it (points only where at least a third of an
+    object shows, labels per frame), so a fresh episode is scored like one read back."""
+    truth, camera = episode.truth, episode.camera
+    xy = _as_logged(camera.to_px(truth.xy_m))
+    xy[truth.visible_frac < MIN_VISIBLE_FRAC] = np.nan
+    agent_xy = np.full((episode.n_frames, 2), np.nan)
+    if truth.agent != "none":
+        uv = camera.to_px(truth.agent_xy_m)
+        inside = ((uv[:, 0] >= -0.5) & (uv[:, 0] < camera.width_px - 0.5)
+                  & (uv[:, 1] >= -0.5) & (uv[:, 1] < camera.height_px - 0.5))
+        agent_xy[inside] = _as_logged(uv[inside])
+    return RecordedTruth(
+        names=tuple(truth.names),
+        xy_px=xy,
+        labels=np.asarray(truth.label, dtype=np.int8).copy(),
+        agent=truth.agent,
+        agent_xy_px=agent_xy,
+        behaviour_texts=tuple(() for _ in truth.names),
+    )

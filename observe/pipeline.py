@@ -1,0 +1,209 @@
+"""The observe stage end to end: frames and camera model -> detections, tracks, fluents, behaviour
+segments and the time-sliced demonstration model; and its scores against recorded truth.
+
+This module holds the order of things and the timing of each stage; the algorithms live in
+the stage modules it calls. Scoring uses truth as a recording holds it (pixel points where at
+least a third of an object is visible, behaviour labels per frame), never a live simulation.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from observe.detect import IncrementalDetector, detect_bins
+from observe.dtw import DtwResult, dtw
+from observe.fluents import Fluents, fluents_from_tracks
+from observe.metrics import TrackingScores, tracking_scores
+from observe.model import DemonstrationModel, demonstration_model
+from observe.records import BinObservation, FrameDetections, Tracks
+from observe.segment import (
+    Segments,
+    changepoint_counts,
+    f1_from_counts,
+    match_tracks,
+    segment_fluents,
+)
+from observe.track import track
+from world.camera import CameraModel
+from world.errors import ImitateError
+
+STAGES = ("detect", "track", "fluents", "segment", "model")
+CHANGEPOINT_TOL_FRAMES = 3
+ALIGN_BAND_FRAMES = 15
+
+
+@dataclass(frozen=True)
+class Observation:
+    """Everything perception made of one sequence of frames, and the seconds each stage took
+    (`stage_seconds` keys are `STAGES`)."""
+
+    bins: tuple[BinObservation, ...]
+    detections: tuple[FrameDetections, ...]
+    tracks: Tracks
+    fluents: Fluents
+    segments: Segments
+    model: DemonstrationModel
+    stage_seconds: dict[str, float]
+
+    @property
+    def n_frames(self) -> int:
+        return self.tracks.n_frames
+
+    @property
+    def seconds(self) -> float:
+        return float(sum(self.stage_seconds.values()))
+
+
+@dataclass(frozen=True)
+class SegmentationScores:
+    """Frame label accuracy over every truth object's frames (an object no track matches
+    counts all wrong) and change-point F1 within `tol_frames` (unmatched tracks' change points
+    count as false, unmatched objects' as missed)."""
+
+    frame_accuracy: float
+    changepoint_f1: float
+    tol_frames: int
+    changepoints_true: int
+    changepoints_pred: int
+    changepoints_matched: int
+
+
+@dataclass(frozen=True)
+class Scores:
+    tracking: TrackingScores
+    segmentation: SegmentationScores | None  # None without truth labels
+
+
+@dataclass(frozen=True)
+class PointTruth:
+    """Truth positions in metres (T, N, 2), NaN where an object is not a target: the part of
+    `world.truth.Truth` that `observe.metrics.tracking_scores` reads. A recording logs an
+    object only where at least a third of it shows, so every logged point is a target."""
+
+    xy_m: np.ndarray
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.xy_m.shape[0])
+
+    def visible(self) -> np.ndarray:
+        return np.isfinite(self.xy_m[..., 0])
+
+
+def observe_frames(frames: np.ndarray, camera: CameraModel, frame_period_s: float
+                   ) -> Observation:
+    """Frames (T, H, W, 3) uint8 RGB and the camera model -> the observation, stage by stage."""
+    if not (isinstance(frames, np.ndarray) and frames.ndim == 4 and frames.shape[0] > 0
+            and frames.shape[3] == 3 and frames.dtype == np.uint8):
+        raise ImitateError(
+            f"frames must be a non-empty (T, H, W, 3) uint8 RGB array, got "
+            f"{getattr(frames, 'shape', None)} {getattr(frames, 'dtype', type(frames).__name__)}"
+        )
+    if (frames.shape[2], frames.shape[1]) != (camera.width_px, camera.height_px):
+        raise ImitateError(
+            f"frames are {frames.shape[2]}x{frames.shape[1]} px but the camera model is "
+            f"{camera.width_px}x{camera.height_px} px; use the camera the frames came from"
+        )
+    seconds: dict[str, float] = {}
+    start = time.perf_counter()
+    bins = detect_bins(frames[0], camera)
+    detector = IncrementalDetector()
+    detections = tuple(detector.detect(f) for f in frames)
+    seconds["detect"], start = _lap(start)
+    tracks = track(detections, camera, frame_period_s, bins)
+    seconds["track"], start = _lap(start)
+    fluents = fluents_from_tracks(tracks)
+    seconds["fluents"], start = _lap(start)
+    segments = segment_fluents(fluents)
+    seconds["segment"], start = _lap(start)
+    model = demonstration_model(segments)
+    seconds["model"], _ = _lap(start)
+    return Observation(bins, detections, tracks, fluents, segments, model, seconds)
+
+
+def _lap(start: float) -> tuple[float, float]:
+    now = time.perf_counter()
+    return now - start, now
+
+
+def segmentation_scores(observation: Observation, truth_xy_m: np.ndarray,
+                        truth_labels: np.ndarray, tol_frames: int = CHANGEPOINT_TOL_FRAMES
+                        ) -> SegmentationScores:
+    """Perceived labels against truth labels (T, N), tracks paired with truth objects by
+    Hungarian matching on mean distance (`observe.segment.match_tracks`)."""
+    labels = observation.segments.labels
+    if truth_labels.shape[0] != labels.shape[0]:
+        raise ImitateError(
+            f"truth labels cover {truth_labels.shape[0]} frames, perception {labels.shape[0]}; "
+            "score against the truth of the same recording"
+        )
+    tracks = observation.tracks
+    pairs = match_tracks(tracks.camera.to_m(tracks.xy_px), truth_xy_m)
+    right = tp = n_pred = n_true = 0
+    for k, n in pairs:
+        right += int((labels[:, k] == truth_labels[:, n]).sum())
+        a, b, c = changepoint_counts(labels[:, k], truth_labels[:, n], tol_frames)
+        tp, n_pred, n_true = tp + a, n_pred + b, n_true + c
+    for k in set(range(labels.shape[1])) - {k for k, _ in pairs}:
+        n_pred += int((np.diff(labels[:, k]) != 0).sum())
+    for n in set(range(truth_labels.shape[1])) - {n for _, n in pairs}:
+        n_true += int((np.diff(truth_labels[:, n]) != 0).sum())
+    total = truth_labels.size
+    return SegmentationScores(
+        frame_accuracy=right / total if total else float("nan"),
+        changepoint_f1=f1_from_counts(tp, n_pred, n_true),
+        tol_frames=tol_frames,
+        changepoints_true=n_true,
+        changepoints_pred=n_pred,
+        changepoints_matched=tp,
+    )
+
+
+def score(observation: Observation, truth_points_px: np.ndarray,
+          truth_labels: np.ndarray | None) -> Scores:
+    """Tracking (MOTA, IDF1, ID switches, position error) against truth pixel points (T, N, 2),
+    NaN where an object was not logged; segmentation against truth labels (T, N) when given."""
+    points = np.asarray(truth_points_px, dtype=np.float64)
+    if points.ndim != 3 or points.shape[2] != 2:
+        raise ImitateError(f"truth points must be (T, N, 2) pixels, got shape {points.shape}")
+    camera = observation.tracks.camera
+    xy_m = camera.to_m(points)
+    tracking = tracking_scores(observation.tracks, PointTruth(xy_m), camera)
+    segmentation = None
+    if truth_labels is not None:
+        segmentation = segmentation_scores(observation, xy_m, np.asarray(truth_labels))
+    return Scores(tracking, segmentation)
+
+
+def _fill_nearest(values: np.ndarray) -> np.ndarray:
+    """(T, D) with each NaN replaced by the last finite value before it, or the first after."""
+    out = values.copy()
+    for d in range(out.shape[1]):
+        col = out[:, d]
+        ok = np.flatnonzero(np.isfinite(col))
+        if ok.size:
+            pos = np.clip(np.searchsorted(ok, np.arange(len(col)), side="right") - 1, 0, None)
+            col[:] = col[ok[pos]]
+    return out
+
+
+def truth_alignment(observation: Observation, truth_points_px: np.ndarray,
+                    band_frames: int = ALIGN_BAND_FRAMES) -> DtwResult | None:
+    """DTW of the perceived x, y fluents of the tracks matched to truth objects against those
+    objects' truth positions, frame by frame (metres, gaps held at the nearest sample): a path
+    on the diagonal means perception keeps the truth's timing. None when nothing matches."""
+    camera = observation.tracks.camera
+    truth_xy_m = camera.to_m(np.asarray(truth_points_px, dtype=np.float64))
+    tracks = observation.tracks
+    pairs = match_tracks(camera.to_m(tracks.xy_px), truth_xy_m)
+    pairs = [(k, n) for k, n in pairs if np.isfinite(observation.fluents.x_m[:, k]).any()]
+    if not pairs:
+        return None
+    fl = observation.fluents
+    perceived = np.concatenate([np.stack([fl.x_m[:, k], fl.y_m[:, k]], axis=1)
+                                for k, _ in pairs], axis=1)
+    truth = np.concatenate([truth_xy_m[:, n] for _, n in pairs], axis=1)
+    return dtw(_fill_nearest(perceived), _fill_nearest(truth), band=band_frames)
