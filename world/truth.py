@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from world.physics import CollisionEvent, Physics
@@ -76,7 +77,7 @@ class TruthRecorder:
         ph = self.physics
         n = len(ph.bodies)
         xy, v, omega = ph.xy_m.copy(), ph.v_mps.copy(), ph.omega_radps.copy()
-        counts = np.bincount(mask.ravel(), minlength=n + 2)[1 : n + 1]
+        counts = cv2.calcHist([mask], [0], None, [256], [0, 256]).ravel()[1 : n + 1]
         visible = np.minimum(1.0, counts / self.full_area_px)
         contacts = ph.touching > 0
         touched = ph.touched_this_frame | contacts.any(axis=1)
