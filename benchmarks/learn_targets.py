@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from correspond.internal_model import InternalModelConfig
-from correspond.learn import LearnConfig, learn
+from correspond.config import InternalModelConfig, LearnConfig
+from correspond.learn import learn
 from correspond.run import learn_task, run_policy, solvable_layouts
 
 CACHE = Path.home() / ".cache" / "imitate" / "internal-models"

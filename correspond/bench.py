@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from correspond.internal_model import InternalModelConfig
-from correspond.learn import LearnConfig, Learner
+from correspond.config import InternalModelConfig, LearnConfig
+from correspond.learn import Learner
 from correspond.run import solvable_layouts
 from correspond.search import astar
 

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from correspond.config import InternalModelConfig
 from world.controllers import ControlError, pusher_push, pusher_to
 from world.errors import ImitateError
 from world.physics import Physics
@@ -39,25 +40,6 @@ NEAR_M = 0.6
 SETTLE_S = 3.0
 SETTLE_SPEED_MPS = 0.02
 ACTION_TIMEOUT_S = 12.0
-
-
-@dataclass(frozen=True)
-class InternalModelConfig:
-    n_locations: int = 10
-    trials: int = 1
-    perturbation_m: float = 0.01
-    max_states: int = 20000
-
-    def validate(self) -> InternalModelConfig:
-        if not 3 <= self.n_locations <= 30:
-            raise ImitateError(f"n_locations={self.n_locations} is outside [3, 30]")
-        if not 1 <= self.trials <= 20:
-            raise ImitateError(f"trials={self.trials} is outside [1, 20]")
-        if not 0.0 <= self.perturbation_m <= 0.05:
-            raise ImitateError(f"perturbation_m={self.perturbation_m} is outside [0, 0.05] m")
-        if not 1 <= self.max_states <= 200000:
-            raise ImitateError(f"max_states={self.max_states} is outside [1, 200000]")
-        return self
 
 
 @dataclass(frozen=True)

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from correspond.config import LearnConfig
 from correspond.distance import DistanceNet
 from correspond.execute import execute_policy
 from correspond.features import FeatureSet, feature_set
@@ -29,32 +30,6 @@ from correspond.search import SearchResult, astar
 from observe.model import DemonstrationModel
 from world.errors import ImitateError
 from world.spec import SceneSpec
-
-UPDATES = ("thesis", "margin")
-
-
-@dataclass(frozen=True)
-class LearnConfig:
-    iterations: int = 100
-    update: str = "thesis"
-    exploration_sigma: float = 0.5
-    margin: float = 0.1
-    step_fraction: float = 0.5
-    learning_rate: float = 0.01
-    train_steps: int = 150
-    hidden: int = 32
-    stop_after_solved: int = 0  # stop once exploitation earned 0 this many times in a row
-
-    def validate(self) -> LearnConfig:
-        if self.update not in UPDATES:
-            raise ImitateError(f"update={self.update!r} is unknown; choose one of {UPDATES}")
-        if not 1 <= self.iterations <= 10000:
-            raise ImitateError(f"iterations={self.iterations} is outside [1, 10000]")
-        if self.stop_after_solved < 0:
-            raise ImitateError(f"stop_after_solved={self.stop_after_solved} must be >= 0")
-        if not 0.0 < self.exploration_sigma <= 10.0:
-            raise ImitateError(f"exploration_sigma={self.exploration_sigma} is outside (0, 10]")
-        return self
 
 
 @dataclass(frozen=True)

@@ -13,9 +13,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from correspond.config import InternalModelConfig, LearnConfig
 from correspond.execute import execute_policy
-from correspond.internal_model import InternalModel, InternalModelConfig, cached_internal_model
-from correspond.learn import Demonstration, IterationRecord, LearnConfig, Learner, learn
+from correspond.internal_model import InternalModel, cached_internal_model
+from correspond.learn import Demonstration, IterationRecord, Learner, learn
 from correspond.search import astar
 from observe.fluents import fluents_from_tracks
 from observe.model import DemonstrationModel, demonstration_model

@@ -7,14 +7,13 @@ that uses torch also calls `torch.set_num_threads(1)`), so the figures are per c
 
 from __future__ import annotations
 
+import importlib
 import time
 from collections.abc import Callable
 
 import cv2
 import numpy as np
 
-import correspond.bench
-import observe.bench
 from world.demonstrator import demonstration_script, run_demonstration
 from world.generate import generate_scene
 from world.physics import Physics
@@ -63,16 +62,27 @@ def sim_render_truth_fps(quick: bool) -> float:
     return episode.n_frames / (time.perf_counter() - start)
 
 
-BENCHMARKS: dict[str, Callable[[bool], float]] = {
-    "astar_seconds": correspond.bench.astar_seconds,
-    "learn_iteration_seconds": correspond.bench.learn_iteration_seconds,
-    "sim_render_fps": sim_render_fps,
-    "sim_render_truth_fps": sim_render_truth_fps,
-    "perception_fps": observe.bench.perception_fps,
+# key -> "module:function"; imported only when run, so `imitate --help` stays quick.
+BENCHMARKS: dict[str, str] = {
+    "astar_seconds": "correspond.bench:astar_seconds",
+    "learn_iteration_seconds": "correspond.bench:learn_iteration_seconds",
+    "sim_render_fps": "imitate.bench:sim_render_fps",
+    "sim_render_truth_fps": "imitate.bench:sim_render_truth_fps",
+    "perception_fps": "observe.bench:perception_fps",
 }
 
 
+def benchmark(name: str) -> Callable[[bool], float]:
+    module, function = BENCHMARKS[name].split(":")
+    return getattr(importlib.import_module(module), function)
+
+
 def run_benchmarks(names: list[str] | None = None, quick: bool = False) -> dict[str, float]:
-    """Run the named benchmarks (all by default) and return {key: figure}."""
+    """Run the named benchmarks (all by default) and return {key: figure}, 3 significant
+    digits for seconds and one decimal for rates."""
     chosen = names or list(BENCHMARKS)
-    return {name: round(float(BENCHMARKS[name](quick)), 1) for name in chosen}
+    out = {}
+    for name in chosen:
+        value = float(benchmark(name)(quick))
+        out[name] = round(value, 3) if name.endswith("_seconds") else round(value, 1)
+    return out

@@ -12,11 +12,7 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from imitate.args import float_in, input_file, int_in, output_path
-from imitate.cmd_observe import observe_report
 from imitate.files import write_json_atomic
-from observe.io import recorded_truth
-from observe.log import log_observation, observe_blueprint
-from observe.pipeline import observe_frames, score, truth_alignment
 from world.demonstrator import run_demonstration
 from world.episode import Episode
 from world.errors import ImitateError
@@ -97,6 +93,11 @@ def report_of(episode: Episode, out: str, wall_s: float) -> dict[str, Any]:
 def observe_episode(episode: Episode, out: Path) -> dict[str, Any]:
     """Perceive the episode's frames, score them against its truth as a recording holds it,
     and write episode and observation into one recording; returns the observe report keys."""
+    from imitate.cmd_observe import observe_report
+    from observe.io import recorded_truth
+    from observe.log import log_observation, observe_blueprint
+    from observe.pipeline import observe_frames, score, truth_alignment
+
     obs = observe_frames(episode.frames, episode.camera, episode.frame_period_s)
     truth = recorded_truth(episode)
     scores = score(obs, truth.xy_px, truth.labels)

@@ -6,21 +6,21 @@ import argparse
 import os
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rich.console import Console
 from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from correspond.internal_model import InternalModelConfig
-from correspond.learn import UPDATES, LearnConfig
-from correspond.log import learn_blueprint, learn_recording_id, log_outcome
-from correspond.run import LearnOutcome, learn_task
+from correspond.config import UPDATES, InternalModelConfig, LearnConfig
 from imitate.args import int_in, output_path
 from imitate.files import write_json_atomic
 from world.errors import ImitateError
 from world.record import write_recording
 from world.spec import TASKS
+
+if TYPE_CHECKING:
+    from correspond.run import LearnOutcome
 
 
 def default_cache_dir() -> Path:
@@ -95,6 +95,9 @@ def report_of(outcome: LearnOutcome, args: argparse.Namespace, wall_s: float) ->
 
 
 def run(args: argparse.Namespace) -> int:
+    from correspond.log import learn_blueprint, learn_recording_id, log_outcome
+    from correspond.run import learn_task
+
     if args.report.resolve() == args.out.resolve():
         raise ImitateError("--report and --out name the same file; give two paths")
     cache = args.cache or default_cache_dir()

@@ -7,7 +7,7 @@ import argparse
 import hashlib
 import uuid
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rich.console import Console
 from rich.markup import escape
@@ -15,11 +15,12 @@ from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
 
 from imitate.args import output_path
 from imitate.files import write_json_atomic
-from observe.io import RecordedEpisode, RecordedTruth, read_recording
-from observe.log import log_observation, log_recorded, observe_blueprint, scores_dict
-from observe.pipeline import Observation, Scores, observe_frames, score, truth_alignment
 from world.errors import ImitateError
 from world.record import write_recording
+
+if TYPE_CHECKING:
+    from observe.io import RecordedEpisode, RecordedTruth
+    from observe.pipeline import Observation, Scores
 
 _NAMESPACE = uuid.UUID("0b9a3c55-7d2e-4f61-8a0e-3c1d2b4e6f70")
 
@@ -51,6 +52,7 @@ def recording_id_for_file(path: Path) -> str:
 
 
 def score_truth(obs: Observation, truth: RecordedTruth | None) -> Scores | None:
+    from observe.pipeline import score
     if truth is None:
         return None
     return score(obs, truth.xy_px, truth.labels if truth.has_labels else None)
@@ -58,6 +60,7 @@ def score_truth(obs: Observation, truth: RecordedTruth | None) -> Scores | None:
 
 def observe_report(obs: Observation, scores: Scores | None) -> dict[str, Any]:
     """The report keys of an observation: speed (perception only), scores, model, objects."""
+    from observe.log import scores_dict
     tracks = obs.tracks
     report: dict[str, Any] = {
         "frames": obs.n_frames,
@@ -80,6 +83,8 @@ def observe_report(obs: Observation, scores: Scores | None) -> dict[str, Any]:
 
 def observe_recorded(recorded: RecordedEpisode, out: Path) -> tuple[Observation, Scores | None]:
     """Perceive a recording read back, score it against its truth, write the observed one."""
+    from observe.log import log_observation, log_recorded, observe_blueprint
+    from observe.pipeline import observe_frames, truth_alignment
     obs = observe_frames(recorded.frames, recorded.camera, recorded.frame_period_s)
     truth = recorded.truth
     scores = score_truth(obs, truth)
@@ -95,6 +100,7 @@ def observe_recorded(recorded: RecordedEpisode, out: Path) -> tuple[Observation,
 
 
 def run(args: argparse.Namespace) -> int:
+    from observe.io import read_recording
     if args.report is not None and args.report.resolve() == args.out.resolve():
         raise ImitateError("--report and --out name the same file; give two paths")
     if args.input.resolve() == args.out.resolve():

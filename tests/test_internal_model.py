@@ -5,11 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from correspond.internal_model import (
-    InternalModelConfig,
-    build_internal_model,
-    cached_internal_model,
-)
+from correspond.config import InternalModelConfig
+from correspond.internal_model import build_internal_model, cached_internal_model
 from world.errors import ImitateError
 from world.spec import BinSpec, ObjectSpec, PusherSpec, SceneSpec
 

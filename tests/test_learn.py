@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 import torch
 
+from correspond.config import InternalModelConfig, LearnConfig
 from correspond.distance import DistanceNet
 from correspond.execute import execute_policy, task_reward
 from correspond.features import match_items
-from correspond.internal_model import InternalModelConfig, build_internal_model
-from correspond.learn import Demonstration, LearnConfig, Learner, learn
+from correspond.internal_model import build_internal_model
+from correspond.learn import Demonstration, Learner, learn
 from observe.fluents import fluents_from_tracks
 from observe.model import demonstration_model
 from observe.segment import segment_fluents
