@@ -47,6 +47,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="thesis (per-node targets) or margin (max-margin hinge)")
     p.add_argument("--locations", type=int_in(3, 30), default=10, metavar="L",
                    help="discrete floor locations of the internal model (default 10)")
+    p.add_argument("--trials", type=int_in(1, 20), default=1, metavar="N",
+                   help="physics trials per (state, action), perturbed after the first; more than "
+                   "one gives outcome probabilities (default 1)")
     p.add_argument("--transfer", type=int_in(0, 100), default=0, metavar="K",
                    help="also test the learned D on K unseen layouts, without training")
     p.add_argument("--cache", type=Path, default=None, metavar="DIR",
@@ -102,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
         raise ImitateError("--report and --out name the same file; give two paths")
     cache = args.cache or default_cache_dir()
     learn_config = LearnConfig(iterations=args.iterations, update=args.update).validate()
-    model_config = InternalModelConfig(n_locations=args.locations).validate()
+    model_config = InternalModelConfig(n_locations=args.locations, trials=args.trials).validate()
     start = time.perf_counter()
     with Progress(
         TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
