@@ -276,6 +276,11 @@ def build_internal_model(
                 cache[key] = [best[0], best[1] / config.trials]
             outcome, p = cache[key]
             nxt = _apply(state, outcome)
+            floor = [q for q in nxt[1:] if q < sim.n_loc]
+            if len(set(floor)) < len(floor):
+                # The reused outcome lands an item where one that took no part lies: this state
+                # is the exception to the reuse rule, so it is simulated as it is.
+                nxt, p = sim.run(state, a, np.zeros(n_obj + 1)), 1.0
             if nxt not in index:
                 if len(order) >= config.max_states:
                     raise ImitateError(
