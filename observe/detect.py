@@ -21,6 +21,7 @@ from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
+from scipy import ndimage
 
 from observe.records import AGENT, BinObservation, Blob, Detection, FrameDetections
 from world.camera import CameraModel
@@ -112,7 +113,9 @@ def _measure(filled: np.ndarray, obj: np.ndarray, x0: int, y0: int, colour: str,
 def _split(filled: np.ndarray, obj: np.ndarray, x0: int, y0: int, colour: str,
            partial: bool) -> list[Detection]:
     """Split a blob of touching same-colour objects at its distance-transform peaks."""
-    dt = cv2.distanceTransform(filled, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    # scipy's exact transform: OpenCV 5's DIST_MASK_PRECISE differs in the last bits from call
+    # to call, which moves tied peaks and breaks "same frames, same detections".
+    dt = ndimage.distance_transform_edt(filled > 0).astype(np.float32)
     work = dt.copy()
     yy, xx = np.mgrid[0 : dt.shape[0], 0 : dt.shape[1]]
     seeds: list[tuple[float, float, float]] = []
