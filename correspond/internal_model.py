@@ -95,7 +95,7 @@ def _over_pit(spec: SceneSpec, x_m: float, margin_m: float) -> bool:
     return any(b.left_m - margin_m < x_m < b.right_m + margin_m for b in spec.bins)
 
 
-class _Simulator:
+class Simulator:
     """Places a discrete state in pymunk, runs one primitive, snaps the result back."""
 
     def __init__(self, spec: SceneSpec, locations: np.ndarray):
@@ -198,7 +198,7 @@ def nearest_item(physics: Physics, direction: int) -> int | None:
     return int(candidates[np.argmin(np.abs(physics.xy_m[candidates, 0] - cart_x))])
 
 
-def _relevant_key(sim: _Simulator, state: tuple[int, ...], action: int) -> tuple:
+def _relevant_key(sim: Simulator, state: tuple[int, ...], action: int) -> tuple:
     """What an outcome can depend on: cart location, action and the items that can take part.
 
     An item can take part if it is on the floor and either near the cart or ahead of it; for a
@@ -246,7 +246,7 @@ def build_internal_model(
     config.validate()
     spec = spec.validate()
     locations = floor_locations(spec, config.n_locations)
-    sim = _Simulator(spec, locations)
+    sim = Simulator(spec, locations)
     n_obj = len(spec.objects)
     actions = action_names(config.n_locations)
     probe = Physics(spec, "pusher")

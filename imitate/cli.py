@@ -18,6 +18,8 @@ COMMANDS = (
     "imitate.cmd_bench",
     "imitate.cmd_learn",
     "imitate.cmd_observe",
+    "imitate.cmd_behaviours",
+    "imitate.cmd_view",
 )
 
 

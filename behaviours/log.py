@@ -1,0 +1,95 @@
+"""Rerun logging of the behaviours stage (an observer: the stage runs without it).
+
+Paths: `behaviours/curves/<k>` (Scalars: each SARSA episode's return on the `episode` timeline,
+one series per behaviour instance k), `behaviours/q/<k>` (Tensor: Q over internal states x
+actions, STOP last), `behaviours/policies/<k>` (TextDocument: instance, greedy rollout,
+outcome), `behaviours/rollouts/<k>/image` (the executed rollout's frames on `frame`),
+`behaviours/library` (TextDocument: the library's contents), `behaviours/summary`.
+"""
+
+from __future__ import annotations
+
+import json
+import uuid
+
+import cv2
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from behaviours.run import BehaviourOutcome, LearnedBehaviour
+from world.errors import ImitateError
+
+CURVE_STRIDE = 10  # log every 10th episode's return: the curve's shape, a tenth of the data
+
+
+def policy_markdown(outcome: BehaviourOutcome, k: int, lb: LearnedBehaviour) -> str:
+    inst, att = lb.instance, lb.attempt
+    model = outcome.layouts[inst.layout].model
+    names = [model.action_names[a] for a in att.rollout.actions] + ["STOP"]
+    states = [model.states[s].tolist() for s in att.rollout.states]
+    return "\n".join([
+        f"# behaviour {k}: {inst.label} of item {inst.item} ({inst.shape})",
+        f"- layout seed {outcome.layouts[inst.layout].seed}, slices {inst.start_slice} -> "
+        f"{inst.start_slice + 1}",
+        f"- start state {model.states[inst.start].tolist()}, end state "
+        f"{model.states[inst.end].tolist()}",
+        f"- rollout states {states}",
+        f"- actions {names}",
+        f"- stopped in the best state: {att.optimal}; reached the end state in the physics: "
+        f"{att.reached}",
+    ])
+
+
+def log_learned(rec: rr.RecordingStream, outcome: BehaviourOutcome, k: int,
+                lb: LearnedBehaviour) -> None:
+    path = f"behaviours/curves/{k}"
+    rec.log(path, rr.SeriesLines(names=f"{k} {lb.instance.label}"), static=True)
+    episodes = np.arange(0, len(lb.result.returns), CURVE_STRIDE)
+    rec.send_columns(path, indexes=[rr.TimeColumn("episode", sequence=episodes)],
+                     columns=rr.Scalars.columns(scalars=lb.result.returns[episodes]))
+    rec.log(f"behaviours/q/{k}", rr.Tensor(lb.result.q.astype(np.float32),
+                                          dim_names=("state", "action")), static=True)
+    rec.log(f"behaviours/policies/{k}",
+            rr.TextDocument(policy_markdown(outcome, k, lb), media_type="text/markdown"),
+            static=True)
+    episode = lb.attempt.episode
+    for t in range(episode.n_frames):
+        rec.set_time("frame", sequence=t)
+        ok, png = cv2.imencode(".png", cv2.cvtColor(episode.frames[t], cv2.COLOR_RGB2BGR))
+        if not ok:
+            raise ImitateError(f"PNG encoding of rollout {k} frame {t} failed")
+        rec.log(f"behaviours/rollouts/{k}/image",
+                rr.EncodedImage(contents=png.tobytes(), media_type="image/png"))
+    rec.reset_time()
+
+
+def log_outcome(rec: rr.RecordingStream, outcome: BehaviourOutcome, report: dict) -> None:
+    rec.log("behaviours/summary",
+            rr.TextDocument(json.dumps(report, indent=2, sort_keys=True)), static=True)
+    rec.log("behaviours/library",
+            rr.TextDocument(outcome.library.as_markdown(), media_type="text/markdown"),
+            static=True)
+    for k, lb in enumerate(outcome.learned):
+        log_learned(rec, outcome, k, lb)
+
+
+def behaviours_blueprint() -> rrb.Blueprint:
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                rrb.TimeSeriesView(name="SARSA returns", origin="/behaviours/curves"),
+                rrb.Spatial2DView(name="rollout 0", origin="/behaviours/rollouts/0"),
+            ),
+            rrb.Vertical(
+                rrb.TensorView(name="Q (behaviour 0)", origin="/behaviours/q/0"),
+                rrb.TextDocumentView(name="policy 0", origin="/behaviours/policies/0"),
+                rrb.TextDocumentView(name="library", origin="/behaviours/library"),
+            ),
+        ),
+        collapse_panels=True,
+    )
+
+
+def behaviours_recording_id(task: str, seed: int, n_demos: int) -> str:
+    return str(uuid.uuid5(uuid.NAMESPACE_URL, f"imitate/behaviours/{task}/{seed}/{n_demos}"))

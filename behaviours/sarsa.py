@@ -1,0 +1,185 @@
+"""Tabular SARSA with a STOP action over the pusher's internal MDP (thesis Algorithm 6.1).
+
+A `Problem` holds one or more instances of a behaviour: an internal MDP (`successors`), a start
+state and the reward of stopping in each state (minus D against the behaviour's end observed
+slice). Every other action costs `step_cost`. Q is indexed by a code of the state: the state
+itself for one behaviour in one layout, or a layout-independent code for a generic policy
+trained over several layouts (`behaviours.library`); `to_action` maps the policy's action to the
+instance's own action. An episode picks an instance (uniformly, seeded), starts at its start
+state and ends at STOP; at `max_steps` STOP is forced, so every episode is rewarded. Q starts at
+`q_init` (default 0, above every return since all rewards are <= 0, so the greedy choice tries
+untried actions; None starts it below every return). Q(terminal, .) = 0. Epsilon decays
+linearly from `epsilon` to `epsilon_final` over the episodes. The greedy rollout stops where it
+would revisit a state: in a deterministic MDP a cycle only adds step costs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from world.errors import ImitateError
+
+
+@dataclass(frozen=True)
+class SarsaConfig:
+    episodes: int = 10000
+    alpha: float = 0.5
+    gamma: float = 1.0
+    epsilon: float = 0.3
+    epsilon_final: float = 0.02
+    step_cost: float = 0.01
+    max_steps: int = 12
+    q_init: float | None = 0.0  # None: pessimistic (below every return)
+
+    def validate(self) -> SarsaConfig:
+        if not 1 <= self.episodes <= 1_000_000:
+            raise ImitateError(f"episodes={self.episodes} is outside [1, 1000000]")
+        if not 0.0 < self.alpha <= 1.0:
+            raise ImitateError(f"alpha={self.alpha} is outside (0, 1]")
+        if not 0.0 <= self.gamma <= 1.0:
+            raise ImitateError(f"gamma={self.gamma} is outside [0, 1]")
+        if not 0.0 <= self.epsilon_final <= self.epsilon <= 1.0:
+            raise ImitateError(
+                f"epsilon={self.epsilon}, epsilon_final={self.epsilon_final}: need "
+                "0 <= epsilon_final <= epsilon <= 1"
+            )
+        if not 0.0 <= self.step_cost <= 1.0:
+            raise ImitateError(f"step_cost={self.step_cost} is outside [0, 1]")
+        if not 1 <= self.max_steps <= 1000:
+            raise ImitateError(f"max_steps={self.max_steps} is outside [1, 1000]")
+        return self
+
+
+@dataclass(frozen=True)
+class Instance:
+    """One behaviour occurrence: the MDP it happens in, where it starts, what stopping pays."""
+
+    successors: np.ndarray  # (S, A) int, the internal model's most likely next states
+    start: int
+    stop_reward: np.ndarray  # (S,) float, minus D(s, end observed slice)
+
+
+Encode = Callable[[int, int], int]  # (instance, internal state) -> Q row
+ToAction = Callable[[int, int, int], int]  # (instance, internal state, policy action) -> action
+
+
+@dataclass(frozen=True)
+class Problem:
+    instances: tuple[Instance, ...]
+    n_codes: int
+    n_actions: int  # the policy's actions, STOP excluded (STOP is index n_actions)
+    encode: Encode
+    to_action: ToAction
+
+    @property
+    def stop(self) -> int:
+        return self.n_actions
+
+
+def concrete_problem(instance: Instance) -> Problem:
+    """One behaviour in one layout: Q over the internal states and actions themselves."""
+    n_states, n_actions = instance.successors.shape
+    return Problem((instance,), n_states, n_actions, lambda i, s: s, lambda i, s, a: a)
+
+
+@dataclass(frozen=True)
+class SarsaResult:
+    q: np.ndarray  # (n_codes, n_actions + 1); the last column is STOP
+    visits: np.ndarray  # (n_codes, n_actions + 1) int, updates of each entry
+    returns: np.ndarray  # (episodes,) the return of each training episode: the learning curve
+    stop_rewards: np.ndarray  # (episodes,) the reward earned at each episode's STOP
+
+
+def _choose(q_row: np.ndarray, epsilon: float, rng: np.random.Generator) -> int:
+    """Epsilon-greedy; ties among the best actions are broken at random."""
+    if rng.random() < epsilon:
+        return int(rng.integers(len(q_row)))
+    best = np.flatnonzero(q_row == q_row.max())
+    return int(best[0] if len(best) == 1 else best[rng.integers(len(best))])
+
+
+def sarsa(problem: Problem, config: SarsaConfig, rng: np.random.Generator) -> SarsaResult:
+    """Learn Q by on-policy TD(0): Q(x, a) += alpha [r + gamma Q(x', a') - Q(x, a)]."""
+    config.validate()
+    if not problem.instances:
+        raise ImitateError("SARSA needs at least one behaviour instance")
+    if config.q_init is None:
+        worst = min(float(inst.stop_reward.min()) for inst in problem.instances)
+        q0 = worst - config.step_cost * (config.max_steps + 1)
+    else:
+        q0 = config.q_init
+    q = np.full((problem.n_codes, problem.n_actions + 1), q0)
+    visits = np.zeros(q.shape, dtype=np.int64)
+    stop = problem.stop
+    returns = np.empty(config.episodes)
+    stop_rewards = np.empty(config.episodes)
+    for episode in range(config.episodes):
+        i = int(rng.integers(len(problem.instances))) if len(problem.instances) > 1 else 0
+        inst = problem.instances[i]
+        eps = config.epsilon + (config.epsilon_final - config.epsilon) * episode / config.episodes
+        s = inst.start
+        x = problem.encode(i, s)
+        a = _choose(q[x], eps, rng)
+        total = 0.0
+        for t in range(config.max_steps + 1):
+            if a == stop or t == config.max_steps:
+                a = stop
+                r = float(inst.stop_reward[s])
+                q[x, stop] += config.alpha * (r - q[x, stop])
+                visits[x, stop] += 1
+                total += r
+                stop_rewards[episode] = r
+                break
+            s2 = int(inst.successors[s, problem.to_action(i, s, a)])
+            r = -config.step_cost
+            x2 = problem.encode(i, s2)
+            a2 = _choose(q[x2], eps, rng)
+            q[x, a] += config.alpha * (r + config.gamma * q[x2, a2] - q[x, a])
+            visits[x, a] += 1
+            total += r
+            s, x, a = s2, x2, a2
+        returns[episode] = total
+    return SarsaResult(q, visits, returns, stop_rewards)
+
+
+@dataclass(frozen=True)
+class Rollout:
+    """The greedy policy followed from an instance's start until STOP."""
+
+    states: tuple[int, ...]  # visited internal states, start first, the STOP state last
+    actions: tuple[int, ...]  # the instance's own actions taken (STOP excluded)
+    stop_reward: float
+
+
+def greedy_action(q_row: np.ndarray, visits_row: np.ndarray) -> int:
+    """The best action among those tried in training (first best on ties, so it is
+    reproducible); STOP (the last index) in a state never met in training."""
+    if not visits_row.any():
+        return len(q_row) - 1
+    return int(np.argmax(np.where(visits_row > 0, q_row, -np.inf)))
+
+
+def greedy_rollout(
+    problem: Problem, result: SarsaResult, instance: int, max_steps: int,
+    start: int | None = None,
+) -> Rollout:
+    """Follow the greedy policy from the instance's start until STOP or max_steps."""
+    inst = problem.instances[instance]
+    s = inst.start if start is None else start
+    states, actions = [s], []
+    for _ in range(max_steps):
+        x = problem.encode(instance, s)
+        a = greedy_action(result.q[x], result.visits[x])
+        if a == problem.stop:
+            break
+        action = problem.to_action(instance, s, a)
+        nxt = int(inst.successors[s, action])
+        if nxt in states:
+            break
+        s = nxt
+        states.append(s)
+        actions.append(action)
+    return Rollout(tuple(states), tuple(actions), float(inst.stop_reward[s]))

@@ -1,0 +1,130 @@
+"""`imitate behaviours`: map observed behaviours to the pusher's actions with SARSA (thesis
+ch. 6), learn generic policies over layouts, keep them in a library and measure its speedup."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from rich.console import Console
+from rich.markup import escape
+
+from imitate.args import int_in, output_path
+from imitate.cmd_learn import default_cache_dir
+from imitate.files import write_json_atomic
+from world.errors import ImitateError
+from world.spec import TASKS
+
+if TYPE_CHECKING:
+    from behaviours.run import BehaviourOutcome
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "behaviours",
+        help="learn a policy per observed behaviour with SARSA, and a library (thesis ch. 6)",
+        description="Observe demonstrations, learn D, map each observed behaviour to the "
+        "pusher's actions with SARSA, run the policies in the physics, train generic policies "
+        "over the layouts, save them as a library and measure how much it speeds up imitation.",
+    )
+    p.add_argument("--task", choices=TASKS, required=True)
+    p.add_argument("--seed", type=int_in(0), required=True, metavar="N")
+    p.add_argument("--demos", type=int_in(1, 50), default=2, metavar="K")
+    p.add_argument("--objects", type=int_in(1, 3), default=2, metavar="N")
+    p.add_argument("--locations", type=int_in(3, 30), default=10, metavar="L",
+                   help="discrete floor locations of the internal model (default 10)")
+    p.add_argument("--unseen", type=int_in(0, 100), default=10, metavar="K",
+                   help="unseen layouts the generic policies are tested on (default 10)")
+    p.add_argument("--episodes", type=int_in(1, 1_000_000), default=10000, metavar="E",
+                   help="SARSA episodes per behaviour instance (default 10000)")
+    p.add_argument("--library", type=Path, required=True, metavar="DIR",
+                   help="directory the behaviour library is written to (library.npz)")
+    p.add_argument("--cache", type=Path, default=None, metavar="DIR")
+    p.add_argument("--out", type=output_path(".rrd"), required=True, metavar="OUT.rrd")
+    p.add_argument("--report", type=output_path(".json"), required=True, metavar="REPORT.json")
+    p.set_defaults(run=run)
+
+
+def fraction(flags: list[bool]) -> float | None:
+    return sum(flags) / len(flags) if flags else None
+
+
+def report_of(outcome: BehaviourOutcome, wall_s: float) -> dict[str, Any]:
+    per_label: dict[str, dict[str, int]] = {}
+    rows = []
+    for k, lb in enumerate(outcome.learned):
+        inst, att = lb.instance, lb.attempt
+        model = outcome.layouts[inst.layout].model
+        row = per_label.setdefault(f"{inst.label}/{inst.shape}",
+                                   {"instances": 0, "reached": 0, "optimal": 0})
+        row["instances"] += 1
+        row["reached"] += int(att.reached)
+        row["optimal"] += int(att.optimal)
+        rows.append({
+            "k": k, "seed": outcome.layouts[inst.layout].seed, "item": inst.item,
+            "label": inst.label, "shape": inst.shape, "start_slice": inst.start_slice,
+            "start_state": model.states[inst.start].tolist(),
+            "end_state": model.states[inst.end].tolist(),
+            "actions": [model.action_names[a] for a in att.rollout.actions],
+            "stop_state": model.states[att.rollout.states[-1]].tolist(),
+            "optimal": att.optimal, "reached": att.reached,
+        })
+    sp = outcome.speedup
+    generic_instances = [a.reached for g in outcome.generic for a in g.attempts]
+    return {
+        "task": outcome.task,
+        "seed": outcome.seed,
+        "demos": [layout.seed for layout in outcome.layouts],
+        "behaviour_instances": len(outcome.learned),
+        "behaviour_success": fraction([lb.attempt.reached for lb in outcome.learned]),
+        "behaviour_optimal": fraction([lb.attempt.optimal for lb in outcome.learned]),
+        "generic_unseen_success": fraction([g.success for g in outcome.generic]),
+        "generic_unseen_instance_success": fraction(generic_instances),
+        "generic_unseen": [{"seed": g.seed, "instances": len(g.attempts),
+                            "reached": sum(a.reached for a in g.attempts), "success": g.success}
+                           for g in outcome.generic],
+        "library_speedup": sp.ratio,
+        "library": {
+            "seed": sp.seed, "nodes_without": sp.nodes_without, "nodes_with": sp.nodes_with,
+            "iterations_without": sp.iterations_without, "iterations_with": sp.iterations_with,
+            "library_policy_reward": round(sp.library_reward, 6),
+            "entries": [f"{e.label}/{e.shape}" for e in outcome.library.entries],
+        },
+        "per_behaviour": per_label,
+        "behaviours": rows,
+        "wall_s": round(wall_s, 2),
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    from behaviours.log import behaviours_blueprint, behaviours_recording_id, log_outcome
+    from behaviours.run import BehaviourConfig, run_behaviours
+    from behaviours.sarsa import SarsaConfig
+    from world.record import write_recording
+
+    if args.report.resolve() == args.out.resolve():
+        raise ImitateError("--report and --out name the same file; give two paths")
+    if args.library.exists() and not args.library.is_dir():
+        raise ImitateError(f"--library {str(args.library)!r} is a file; give a directory")
+    config = BehaviourConfig(n_objects=args.objects, n_locations=args.locations,
+                             n_unseen=args.unseen, sarsa=SarsaConfig(episodes=args.episodes),
+                             d_layouts=min(2, args.demos)).validate()
+    console = Console(soft_wrap=True, stderr=True)
+    start = time.perf_counter()
+    outcome = run_behaviours(args.task, args.seed, args.demos, config,
+                             args.cache or default_cache_dir(), args.library,
+                             progress=lambda text: console.print(f"[dim]{escape(text)}[/]"))
+    report = report_of(outcome, time.perf_counter() - start)
+    write_recording(args.out, behaviours_recording_id(args.task, args.seed, args.demos),
+                    f"behaviours {args.task} seed {args.seed}", behaviours_blueprint(),
+                    lambda rec: log_outcome(rec, outcome, report))
+    write_json_atomic(args.report, report)
+    out = Console(soft_wrap=True)
+    out.print("[bold]imitate behaviours[/]")
+    for key in ("behaviour_instances", "behaviour_success", "generic_unseen_success",
+                "library_speedup"):
+        out.print(f"  [bold]{key + ':':<26}[/]{report[key]}")
+    out.print(f"  [bold]{'recording:':<26}[/]{escape(str(args.out))}")
+    return 0

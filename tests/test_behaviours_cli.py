@@ -1,0 +1,47 @@
+"""`imitate behaviours` on a tiny problem: a verified recording and the report's keys."""
+
+import json
+import subprocess
+
+from rerun.chunk import RrdReader
+
+from imitate.cli import main
+
+RERUN = "/work/venv/bin/rerun"
+
+
+def test_bad_arguments_exit_2(tmp_path, capsys):
+    code = main(["behaviours", "--task", "clean", "--seed", "0", "--demos", "0",
+                 "--library", str(tmp_path), "--out", str(tmp_path / "a.rrd"),
+                 "--report", str(tmp_path / "r.json")])
+    assert code == 2
+    assert "--demos" in capsys.readouterr().err
+
+
+def test_library_that_is_a_file_exits_2(tmp_path, capsys):
+    (tmp_path / "lib").write_text("x")
+    code = main(["behaviours", "--task", "clean", "--seed", "0", "--library",
+                 str(tmp_path / "lib"), "--out", str(tmp_path / "a.rrd"),
+                 "--report", str(tmp_path / "r.json")])
+    assert code == 2
+    assert "is a file" in capsys.readouterr().err
+
+
+def test_tiny_run_writes_verified_recording_and_report(tmp_path):
+    out, report = tmp_path / "b.rrd", tmp_path / "b.json"
+    code = main(["behaviours", "--task", "clean", "--seed", "0", "--demos", "1",
+                 "--objects", "1", "--locations", "5", "--unseen", "1", "--episodes", "300",
+                 "--library", str(tmp_path / "lib"), "--cache", str(tmp_path / "cache"),
+                 "--out", str(out), "--report", str(report)])
+    assert code == 0
+    subprocess.run([RERUN, "rrd", "verify", str(out)], check=True, capture_output=True)
+    data = json.loads(report.read_text())
+    for key in ("behaviour_success", "generic_unseen_success", "library_speedup",
+                "per_behaviour", "behaviours"):
+        assert key in data
+    assert data["behaviour_instances"] == len(data["behaviours"]) > 0
+    assert 0.0 <= data["behaviour_success"] <= 1.0
+    assert (tmp_path / "lib" / "library.npz").is_file()
+    paths = {c.entity_path for c in RrdReader(out).store().stream()}
+    assert {"/behaviours/rollouts/0/image", "/behaviours/curves/0", "/behaviours/q/0",
+            "/behaviours/library"} <= paths

@@ -1,0 +1,58 @@
+"""SARSA with STOP on hand-checkable MDPs."""
+
+import numpy as np
+import pytest
+
+from behaviours.sarsa import (
+    Instance,
+    SarsaConfig,
+    concrete_problem,
+    greedy_rollout,
+    sarsa,
+)
+from world.errors import ImitateError
+
+
+def chain(n: int) -> np.ndarray:
+    """States 0..n-1 on a line; action 0 steps left, action 1 steps right (walls hold)."""
+    s = np.arange(n)
+    return np.stack([np.maximum(s - 1, 0), np.minimum(s + 1, n - 1)], axis=1)
+
+
+@pytest.mark.parametrize("best", [0, 3, 5])
+def test_learns_the_best_stop_point_on_a_chain(best):
+    stop_reward = -np.abs(np.arange(7) - best) * 0.5
+    problem = concrete_problem(Instance(chain(7), 2, stop_reward))
+    config = SarsaConfig(episodes=2000, max_steps=10)
+    result = sarsa(problem, config, np.random.default_rng(1))
+    rollout = greedy_rollout(problem, result, 0, config.max_steps)
+    assert rollout.states[-1] == best
+    assert len(rollout.actions) == abs(best - 2)  # the shortest way there
+    assert rollout.stop_reward == 0.0
+    assert result.returns[-200:].mean() > result.returns[:50].mean()
+
+
+def test_step_cost_makes_a_far_small_gain_not_worth_it():
+    stop_reward = np.array([0.0, 0.0, -0.3, 0.0, 0.0, 0.0, 0.01])
+    problem = concrete_problem(Instance(chain(7), 2, stop_reward))
+    config = SarsaConfig(episodes=2000, step_cost=0.1, max_steps=10)
+    rollout = greedy_rollout(problem, sarsa(problem, config, np.random.default_rng(0)), 0, 10)
+    assert rollout.states[-1] in (1, 3)  # one step away beats four steps for +0.01
+
+
+def test_same_seed_same_q_other_seed_other_q():
+    stop_reward = -np.abs(np.arange(7) - 5.0)
+    problem = concrete_problem(Instance(chain(7), 0, stop_reward))
+    config = SarsaConfig(episodes=300)
+    a = sarsa(problem, config, np.random.default_rng(7))
+    b = sarsa(problem, config, np.random.default_rng(7))
+    c = sarsa(problem, config, np.random.default_rng(8))
+    assert np.array_equal(a.q, b.q) and np.array_equal(a.returns, b.returns)
+    assert not np.array_equal(a.q, c.q)
+
+
+def test_bad_config_is_rejected():
+    with pytest.raises(ImitateError, match="alpha"):
+        SarsaConfig(alpha=0.0).validate()
+    with pytest.raises(ImitateError, match="epsilon"):
+        SarsaConfig(epsilon=0.1, epsilon_final=0.5).validate()
