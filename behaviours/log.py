@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import uuid
+from collections.abc import Sequence
 
 import cv2
 import numpy as np
@@ -18,19 +19,20 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from behaviours.run import BehaviourOutcome, LearnedBehaviour
+from correspond.run import Layout
 from world.errors import ImitateError
 
 CURVE_STRIDE = 10  # log every 10th episode's return: the curve's shape, a tenth of the data
 
 
-def policy_markdown(outcome: BehaviourOutcome, k: int, lb: LearnedBehaviour) -> str:
+def policy_markdown(layouts: Sequence[Layout], k: int, lb: LearnedBehaviour) -> str:
     inst, att = lb.instance, lb.attempt
-    model = outcome.layouts[inst.layout].model
+    model = layouts[inst.layout].model
     names = [model.action_names[a] for a in att.rollout.actions] + ["STOP"]
     states = [model.states[s].tolist() for s in att.rollout.states]
     return "\n".join([
         f"# behaviour {k}: {inst.label} of item {inst.item} ({inst.shape})",
-        f"- layout seed {outcome.layouts[inst.layout].seed}, slices {inst.start_slice} -> "
+        f"- layout seed {layouts[inst.layout].seed}, slices {inst.start_slice} -> "
         f"{inst.start_slice + 1}",
         f"- start state {model.states[inst.start].tolist()}, end state "
         f"{model.states[inst.end].tolist()}",
@@ -41,7 +43,7 @@ def policy_markdown(outcome: BehaviourOutcome, k: int, lb: LearnedBehaviour) -> 
     ])
 
 
-def log_learned(rec: rr.RecordingStream, outcome: BehaviourOutcome, k: int,
+def log_learned(rec: rr.RecordingStream, layouts: Sequence[Layout], k: int,
                 lb: LearnedBehaviour) -> None:
     path = f"behaviours/curves/{k}"
     rec.log(path, rr.SeriesLines(names=f"{k} {lb.instance.label}"), static=True)
@@ -51,7 +53,7 @@ def log_learned(rec: rr.RecordingStream, outcome: BehaviourOutcome, k: int,
     rec.log(f"behaviours/q/{k}", rr.Tensor(lb.result.q.astype(np.float32),
                                           dim_names=("state", "action")), static=True)
     rec.log(f"behaviours/policies/{k}",
-            rr.TextDocument(policy_markdown(outcome, k, lb), media_type="text/markdown"),
+            rr.TextDocument(policy_markdown(layouts, k, lb), media_type="text/markdown"),
             static=True)
     episode = lb.attempt.episode
     for t in range(episode.n_frames):
@@ -71,7 +73,7 @@ def log_outcome(rec: rr.RecordingStream, outcome: BehaviourOutcome, report: dict
             rr.TextDocument(outcome.library.as_markdown(), media_type="text/markdown"),
             static=True)
     for k, lb in enumerate(outcome.learned):
-        log_learned(rec, outcome, k, lb)
+        log_learned(rec, outcome.layouts, k, lb)
 
 
 def behaviours_blueprint() -> rrb.Blueprint:

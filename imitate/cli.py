@@ -20,6 +20,7 @@ COMMANDS = (
     "imitate.cmd_observe",
     "imitate.cmd_behaviours",
     "imitate.cmd_view",
+    "imitate.cmd_run",
 )
 
 

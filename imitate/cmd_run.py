@@ -1,0 +1,184 @@
+"""`imitate run`: the main job. The whole pipeline on one layout (default: `clean`, 2 items,
+seed 0) into one recording whose default layout tells the story."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from rich.console import Console
+from rich.markup import escape
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from imitate.args import int_in, output_path
+from imitate.cmd_learn import default_cache_dir
+from imitate.files import write_json_atomic
+from world.errors import ImitateError
+from world.spec import TASKS
+
+if TYPE_CHECKING:
+    from imitate.story import Story
+
+DEFAULT_OUT = "imitate-run.rrd"
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "run",
+        help="the whole pipeline end to end into one recording (the main job)",
+        description="Demonstrate a task with the hand, perceive it from the frames, learn the "
+        "pusher's correspondence, execute the learned policy, map each observed behaviour to "
+        "the pusher's actions, and write one Rerun recording with a layout that shows it all.",
+    )
+    p.add_argument("--task", choices=TASKS, default="clean", help="task (default clean)")
+    p.add_argument("--seed", type=int_in(0), default=0, metavar="N", help="seed (default 0)")
+    p.add_argument("--objects", type=int_in(1, 3), default=2, metavar="N",
+                   help="items in the layout (default 2)")
+    p.add_argument("--iterations", type=int_in(1, 10000), default=30, metavar="M",
+                   help="learning iterations at most; stops after 3 solved in a row (default 30)")
+    p.add_argument("--locations", type=int_in(3, 30), default=10, metavar="L",
+                   help="discrete floor locations of the internal model (default 10)")
+    p.add_argument("--episodes", type=int_in(1, 1_000_000), default=2000, metavar="E",
+                   help="SARSA episodes per observed behaviour (default 2000)")
+    p.add_argument("--cache", type=Path, default=None, metavar="DIR",
+                   help=f"internal-model cache (default {default_cache_dir()})")
+    p.add_argument("--out", type=output_path(".rrd"), default=Path(DEFAULT_OUT),
+                   metavar="OUT.rrd", help=f"recording to write (default {DEFAULT_OUT})")
+    p.add_argument("--report", type=output_path(".json"), default=None, metavar="REPORT.json",
+                   help="also write a JSON report: stage timings and the key results")
+    p.set_defaults(run=run)
+
+
+def report_of(story: Story, record_s: float, out: Path, wall_s: float) -> dict[str, Any]:
+    from observe.log import scores_dict
+
+    layout, ex = story.layout, story.execution
+    learned = story.behaviours.learned
+    history = story.history
+    return {
+        "task": story.config.task,
+        "seed": story.config.seed,
+        "objects": story.config.n_objects,
+        "demonstration": {"frames": layout.demonstration.n_frames,
+                          "success": layout.demonstration.success},
+        "observe": {"tracks": len(story.observation.tracks.track_ids),
+                    "demonstration_states": layout.observed.n_slices,
+                    "scores": scores_dict(story.scores)},
+        "internal_states": layout.model.n_states,
+        "iterations": len(history),
+        "rewards": [round(r.current_reward, 6) for r in history],
+        "first_zero_iteration": next(
+            (r.iteration for r in history if r.current_reward == 0.0), None),
+        "execution": {"actions": [layout.model.action_names[a] for a in ex.actions],
+                      "frames": ex.episode.n_frames, "reward": round(ex.reward, 6) + 0.0},
+        "behaviours": {"instances": len(learned),
+                       "reached": sum(lb.attempt.reached for lb in learned),
+                       "optimal": sum(lb.attempt.optimal for lb in learned),
+                       "labels": [f"{lb.instance.label}/{lb.instance.shape}" for lb in learned]},
+        "final_reward": round(ex.reward, 6) + 0.0,
+        "success": story.success,
+        "stage_seconds": {**{k: round(v, 3) for k, v in story.stage_seconds.items()},
+                          "record": round(record_s, 3)},
+        "wall_s": round(wall_s, 2),
+        "out": str(out),
+    }
+
+
+def summary_table(report: dict[str, Any]) -> Table:
+    learned = report["behaviours"]
+    results = {
+        "demonstrate": f"{report['demonstration']['frames']} frames, hand "
+                       f"{'succeeded' if report['demonstration']['success'] else 'failed'}",
+        "observe": f"{report['observe']['tracks']} tracks, "
+                   f"{report['observe']['demonstration_states']} time slices, MOTA "
+                   f"{report['observe']['scores']['tracking']['mota']}",
+        "model": f"{report['internal_states']} internal states",
+        "learn": f"{report['iterations']} iterations, first reward 0 at "
+                 f"{report['first_zero_iteration']}",
+        "execute": f"{len(report['execution']['actions'])} actions, reward "
+                   f"{report['execution']['reward']:.3f}",
+        "behaviours": f"{learned['instances']} observed behaviours, {learned['reached']} "
+                      "reached in the physics",
+        "record": escape(report["out"]),
+    }
+    table = Table(title=f"imitate run: {report['task']} seed {report['seed']}, "
+                        f"{report['objects']} items")
+    table.add_column("stage")
+    table.add_column("seconds", justify="right")
+    table.add_column("result", overflow="fold")
+    for stage, seconds in report["stage_seconds"].items():
+        table.add_row(stage, f"{seconds:.2f}", results[stage])
+    table.add_row("total", f"{report['wall_s']:.2f}", "", style="bold")
+    return table
+
+
+def run(args: argparse.Namespace) -> int:
+    from behaviours.sarsa import SarsaConfig
+    from correspond.config import InternalModelConfig, LearnConfig
+    from imitate.story import Progress as StoryProgress
+    from imitate.story import StoryConfig, UnsolvableLayout, run_story, write_story
+
+    if args.report is not None and args.report.resolve() == args.out.resolve():
+        raise ImitateError("--report and --out name the same file; give two paths")
+    config = StoryConfig(
+        task=args.task, seed=args.seed, n_objects=args.objects,
+        learn=LearnConfig(iterations=args.iterations, stop_after_solved=3),
+        model=InternalModelConfig(n_locations=args.locations),
+        sarsa=SarsaConfig(episodes=args.episodes),
+    ).validate()
+    err = Console(stderr=True)
+    start = time.perf_counter()
+    with Progress(
+        TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+        TextColumn("{task.fields[info]}"), TimeElapsedColumn(), console=err, transient=True,
+    ) as bar:
+        frames = bar.add_task("demonstrate", total=None, info="")
+        explore = bar.add_task("explore (internal model)", total=None, info="", visible=False)
+        iterations = bar.add_task("learn", total=args.iterations, info="", visible=False)
+        behaviours = bar.add_task("behaviours (SARSA)", total=None, info="", visible=False)
+        stage_task = {"model": explore, "learn": iterations, "behaviours": behaviours}
+
+        def on_stage(name: str) -> None:
+            if name in stage_task:
+                bar.update(stage_task[name], visible=True)
+            elif name != "demonstrate":
+                bar.add_task(name, total=None, info="")
+
+        try:
+            story = run_story(config, args.cache or default_cache_dir(), StoryProgress(
+                on_frame=lambda n: bar.update(frames, completed=n),
+                on_explore=lambda done, queued: bar.update(explore, completed=done,
+                                                           total=queued),
+                on_iteration=lambda r: bar.update(
+                    iterations, completed=r.iteration + 1,
+                    info=f"reward {r.current_reward:.3f} / {r.new_reward:.3f}"),
+                on_behaviour=lambda done, total: bar.update(behaviours, completed=done,
+                                                            total=total),
+                on_stage=on_stage,
+            ))
+        except UnsolvableLayout as exc:
+            err.print(f"imitate run: not solvable: {escape(str(exc))}", soft_wrap=True)
+            return 1
+        bar.add_task("write recording", total=None, info="")
+        record_start = time.perf_counter()
+        write_story(args.out, story)
+        record_s = time.perf_counter() - record_start
+    report = report_of(story, record_s, args.out, time.perf_counter() - start)
+    if args.report is not None:
+        write_json_atomic(args.report, report)
+    console = Console(soft_wrap=True)
+    console.print(summary_table(report))
+    if story.success:
+        console.print("[green]success[/]: the pusher put every item in its bin (reward 0)")
+    else:
+        console.print(f"[red]not solved[/]: the pusher's final reward is "
+                      f"{story.execution.reward:.3f} (0 means every item in its bin); try more "
+                      "--iterations or another --seed")
+    console.print(f"recording: {escape(str(args.out))}")
+    console.print(f"view it with: {escape(f'rerun {args.out}')}")
+    if args.report is not None:
+        console.print(f"report: {escape(str(args.report))}")
+    return 0 if story.success else 1
