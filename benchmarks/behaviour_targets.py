@@ -15,8 +15,8 @@ import time
 from pathlib import Path
 
 from behaviours.run import BehaviourConfig, run_behaviours
+from correspond.config import default_cache_dir
 from imitate.cmd_behaviours import report_of
-from imitate.cmd_learn import default_cache_dir
 
 
 def main() -> None:

@@ -16,16 +16,15 @@ import argparse
 import json
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
 
-from correspond.config import InternalModelConfig, LearnConfig
+from correspond.config import InternalModelConfig, LearnConfig, default_cache_dir
 from correspond.learn import learn
 from correspond.run import learn_task, run_policy, solvable_layouts
 
-CACHE = Path.home() / ".cache" / "imitate" / "internal-models"
+CACHE = default_cache_dir()
 
 
 def single(task: str, n_objects: int, n_seeds: int, update: str, iterations: int) -> dict:

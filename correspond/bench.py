@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
 
-from correspond.config import InternalModelConfig, LearnConfig
+from correspond.config import InternalModelConfig, LearnConfig, default_cache_dir
 from correspond.learn import Learner
 from correspond.run import solvable_layouts
 from correspond.search import astar
@@ -46,7 +45,7 @@ def learn_iteration_seconds(quick: bool) -> float:
     torch.set_num_threads(1)
     layouts, _ = solvable_layouts(
         "clean", 1, 1, 1 if quick else 2, InternalModelConfig(n_locations=6 if quick else 10),
-        Path.home() / ".cache" / "imitate" / "internal-models",
+        default_cache_dir(),
     )
     learner = Learner([layouts[0].as_demonstration()], LearnConfig(), np.random.default_rng(0),
                       torch.Generator().manual_seed(0))

@@ -3,7 +3,9 @@ recording. Kept free of torch and pymunk so the command line can build its parse
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
+from pathlib import Path
 
 from world.errors import ImitateError
 
@@ -55,3 +57,7 @@ class LearnConfig:
         return self
 
 
+def default_cache_dir() -> Path:
+    """Where internal models are cached: $XDG_CACHE_HOME/imitate/internal-models."""
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "imitate" / "internal-models"

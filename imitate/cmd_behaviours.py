@@ -11,8 +11,8 @@ from typing import TYPE_CHECKING, Any
 from rich.console import Console
 from rich.markup import escape
 
+from correspond.config import default_cache_dir
 from imitate.args import int_in, output_path
-from imitate.cmd_learn import default_cache_dir
 from imitate.files import write_json_atomic
 from world.errors import ImitateError
 from world.spec import TASKS

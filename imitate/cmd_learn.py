@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import os
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -12,7 +11,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from correspond.config import UPDATES, InternalModelConfig, LearnConfig
+from correspond.config import UPDATES, InternalModelConfig, LearnConfig, default_cache_dir
 from imitate.args import int_in, output_path
 from imitate.files import write_json_atomic
 from world.errors import ImitateError
@@ -21,11 +20,6 @@ from world.spec import TASKS
 
 if TYPE_CHECKING:
     from correspond.run import LearnOutcome
-
-
-def default_cache_dir() -> Path:
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "imitate" / "internal-models"
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -13,8 +13,8 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from correspond.config import default_cache_dir
 from imitate.args import int_in, output_path
-from imitate.cmd_learn import default_cache_dir
 from imitate.files import write_json_atomic
 from world.errors import ImitateError
 from world.spec import TASKS

@@ -127,12 +127,16 @@ def test_rerun_off_fails_the_demo(tmp_path: Path, capsys: pytest.CaptureFixture,
     assert list(tmp_path.iterdir()) == []
 
 
-def test_bench_json_quick(capsys: pytest.CaptureFixture):
+def test_bench_json_quick(capsys: pytest.CaptureFixture, tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     code, stdout, err = run(capsys, "bench", "--json", "--quick")
     assert code == 0, err
     figures = json.loads(stdout)
-    assert figures["sim_render_fps"] > 0
-    assert figures["sim_render_truth_fps"] > 0
+    for key in ("sim_render_fps", "sim_render_truth_fps", "perception_fps"):
+        assert figures[key] > 0, key
+    for key in ("astar_seconds", "learn_iteration_seconds"):
+        assert 0 < figures[key] < 600, key
+    assert list(tmp_path.glob("imitate/internal-models/*.npz")), "the model went to the cache"
 
 
 def test_no_subcommand_is_a_usage_error(capsys: pytest.CaptureFixture):
