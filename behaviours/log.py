@@ -10,7 +10,6 @@ outcome), `behaviours/rollouts/<k>/image` (the executed rollout's frames on `fra
 from __future__ import annotations
 
 import json
-import uuid
 from collections.abc import Sequence
 
 import cv2
@@ -21,6 +20,7 @@ import rerun.blueprint as rrb
 from behaviours.run import BehaviourOutcome, LearnedBehaviour
 from correspond.run import Layout
 from world.errors import ImitateError
+from world.record import recording_id
 
 CURVE_STRIDE = 10  # log every 10th episode's return: the curve's shape, a tenth of the data
 
@@ -94,4 +94,4 @@ def behaviours_blueprint() -> rrb.Blueprint:
 
 
 def behaviours_recording_id(task: str, seed: int, n_demos: int) -> str:
-    return str(uuid.uuid5(uuid.NAMESPACE_URL, f"imitate/behaviours/{task}/{seed}/{n_demos}"))
+    return recording_id("behaviours", task, seed, n_demos)

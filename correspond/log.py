@@ -10,7 +10,6 @@ Paths: `correspond/internal_model/<k>` (GraphNodes + GraphEdges, subsampled when
 from __future__ import annotations
 
 import json
-import uuid
 from dataclasses import asdict
 
 import cv2
@@ -22,6 +21,7 @@ from correspond.learn import IterationRecord
 from correspond.run import Execution, LearnOutcome
 from correspond.search import STAY, SearchResult
 from world.errors import ImitateError
+from world.record import recording_id
 
 MAX_GRAPH_NODES = 400
 MAX_TREE_NODES = 300
@@ -138,4 +138,4 @@ def learn_blueprint() -> rrb.Blueprint:
 
 
 def learn_recording_id(task: str, seed: int, n_layouts: int) -> str:
-    return str(uuid.uuid5(uuid.NAMESPACE_URL, f"imitate/learn/{task}/{seed}/{n_layouts}"))
+    return recording_id("learn", task, seed, n_layouts)

@@ -65,3 +65,13 @@ def input_file(suffixes: tuple[str, ...]) -> Callable[[str], Path]:
         return path
 
     return parse
+
+
+def add_model_arguments(p: argparse.ArgumentParser) -> None:
+    """--locations and --cache: the pusher's internal model, for the subcommands that build it."""
+    from correspond.config import default_cache_dir
+
+    p.add_argument("--locations", type=int_in(3, 30), default=10, metavar="L",
+                   help="discrete floor locations of the internal model (default 10)")
+    p.add_argument("--cache", type=Path, default=None, metavar="DIR",
+                   help=f"internal-model cache (default {default_cache_dir()})")

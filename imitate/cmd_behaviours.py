@@ -12,7 +12,7 @@ from rich.console import Console
 from rich.markup import escape
 
 from correspond.config import default_cache_dir
-from imitate.args import int_in, output_path
+from imitate.args import add_model_arguments, int_in, output_path
 from imitate.files import write_json_atomic
 from world.errors import ImitateError
 from world.spec import TASKS
@@ -33,15 +33,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int_in(0), required=True, metavar="N")
     p.add_argument("--demos", type=int_in(1, 50), default=2, metavar="K")
     p.add_argument("--objects", type=int_in(1, 3), default=2, metavar="N")
-    p.add_argument("--locations", type=int_in(3, 30), default=10, metavar="L",
-                   help="discrete floor locations of the internal model (default 10)")
     p.add_argument("--unseen", type=int_in(0, 100), default=10, metavar="K",
                    help="unseen layouts the generic policies are tested on (default 10)")
     p.add_argument("--episodes", type=int_in(1, 1_000_000), default=10000, metavar="E",
                    help="SARSA episodes per behaviour instance (default 10000)")
     p.add_argument("--library", type=Path, required=True, metavar="DIR",
                    help="directory the behaviour library is written to (library.npz)")
-    p.add_argument("--cache", type=Path, default=None, metavar="DIR")
+    add_model_arguments(p)
     p.add_argument("--out", type=output_path(".rrd"), required=True, metavar="OUT.rrd")
     p.add_argument("--report", type=output_path(".json"), required=True, metavar="REPORT.json")
     p.set_defaults(run=run)

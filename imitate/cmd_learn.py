@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from rich.console import Console
@@ -12,7 +11,7 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from correspond.config import UPDATES, InternalModelConfig, LearnConfig, default_cache_dir
-from imitate.args import int_in, output_path
+from imitate.args import add_model_arguments, int_in, output_path
 from imitate.files import write_json_atomic
 from world.errors import ImitateError
 from world.record import write_recording
@@ -39,15 +38,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--iterations", type=int_in(1, 10000), default=100, metavar="M")
     p.add_argument("--update", choices=UPDATES, default="thesis",
                    help="thesis (per-node targets) or margin (max-margin hinge)")
-    p.add_argument("--locations", type=int_in(3, 30), default=10, metavar="L",
-                   help="discrete floor locations of the internal model (default 10)")
     p.add_argument("--trials", type=int_in(1, 20), default=1, metavar="N",
                    help="physics trials per (state, action), perturbed after the first; more than "
                    "one gives outcome probabilities (default 1)")
     p.add_argument("--transfer", type=int_in(0, 100), default=0, metavar="K",
                    help="also test the learned D on K unseen layouts, without training")
-    p.add_argument("--cache", type=Path, default=None, metavar="DIR",
-                   help=f"internal-model cache (default {default_cache_dir()})")
+    add_model_arguments(p)
     p.add_argument("--out", type=output_path(".rrd"), required=True, metavar="OUT.rrd")
     p.add_argument("--report", type=output_path(".json"), required=True, metavar="REPORT.json")
     p.set_defaults(run=run)

@@ -14,7 +14,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from correspond.config import default_cache_dir
-from imitate.args import int_in, output_path
+from imitate.args import add_model_arguments, int_in, output_path
 from imitate.files import write_json_atomic
 from world.errors import ImitateError
 from world.spec import TASKS
@@ -39,12 +39,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="items in the layout (default 2)")
     p.add_argument("--iterations", type=int_in(1, 10000), default=30, metavar="M",
                    help="learning iterations at most; stops after 3 solved in a row (default 30)")
-    p.add_argument("--locations", type=int_in(3, 30), default=10, metavar="L",
-                   help="discrete floor locations of the internal model (default 10)")
     p.add_argument("--episodes", type=int_in(1, 1_000_000), default=2000, metavar="E",
                    help="SARSA episodes per observed behaviour (default 2000)")
-    p.add_argument("--cache", type=Path, default=None, metavar="DIR",
-                   help=f"internal-model cache (default {default_cache_dir()})")
+    add_model_arguments(p)
     p.add_argument("--out", type=output_path(".rrd"), default=Path(DEFAULT_OUT),
                    metavar="OUT.rrd", help=f"recording to write (default {DEFAULT_OUT})")
     p.add_argument("--report", type=output_path(".json"), default=None, metavar="REPORT.json",

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import time
-import uuid
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -36,7 +35,7 @@ from observe.stage_log import FLUENTS_PATH, MODEL_PATH
 from world.demonstrator import run_demonstration
 from world.errors import ImitateError
 from world.generate import generate_scene
-from world.record import BEHAVIOURS_PATH, IMAGE_PATH, log_episode, write_recording
+from world.record import BEHAVIOURS_PATH, IMAGE_PATH, log_episode, recording_id, write_recording
 
 
 class UnsolvableLayout(ImitateError):
@@ -259,8 +258,7 @@ def story_blueprint(track_ids: tuple[int, ...]) -> rrb.Blueprint:
 
 
 def story_recording_id(config: StoryConfig) -> str:
-    return str(uuid.uuid5(uuid.NAMESPACE_URL,
-                          f"imitate/run/{config.task}/{config.seed}/{config.n_objects}"))
+    return recording_id("run", config.task, config.seed, config.n_objects)
 
 
 def write_story(path: Path, story: Story) -> Path:

@@ -81,7 +81,16 @@ def _fail(path: Path, why: str, fix: str) -> ImitateError:
     return ImitateError(f"cannot read recording {str(path)!r}: {why}; {fix}")
 
 
-def _chunks(path: Path) -> list:
+def _unreadable(path: Path, exc: Exception) -> ImitateError:
+    detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    return _fail(path, f"it is not a readable Rerun .rrd file ({detail})",
+                 "give an .rrd file written by Rerun (e.g. by `imitate demo`); if it was "
+                 "cut short, record it again")
+
+
+def open_stream(path: Path):
+    """The recording's chunk stream, read through the footer's manifest when the file has one
+    (20-40x faster than a scan); every unreadable case becomes one `ImitateError` line."""
     if not path.exists():
         raise _fail(path, "the file does not exist", "give the path of an .rrd file, e.g. one "
                     "written by `imitate demo`")
@@ -94,28 +103,34 @@ def _chunks(path: Path) -> list:
             if not reader.recordings():
                 raise _fail(path, "it holds no recording", "record one with `imitate demo`")
             try:
-                stream = reader.store().stream()  # from the footer's manifest: loads only these
+                return reader.store().stream()
             except (ValueError, RuntimeError):
-                stream = reader.stream()  # a file without a manifest is scanned whole
-            return stream.filter(content=list(_CONTENT)).to_chunks()
+                return reader.stream()  # a file without a manifest is scanned whole
     except (RuntimeError, OSError) as exc:
-        detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise _fail(path, f"it is not a readable Rerun .rrd file ({detail})",
-                    "give an .rrd file written by Rerun (e.g. by `imitate demo`); if it was "
-                    "cut short, record it again") from None
+        raise _unreadable(path, exc) from None
 
 
-def _column(batch: pa.RecordBatch, name: str) -> pa.Array | None:
+def _chunks(path: Path) -> list:
+    stream = open_stream(path)
+    try:
+        return stream.filter(content=list(_CONTENT)).to_chunks()
+    except (RuntimeError, OSError) as exc:
+        raise _unreadable(path, exc) from None
+
+
+def column(batch: pa.RecordBatch, name: str) -> pa.Array | None:
+    """A component or timeline column of a chunk's record batch, or None."""
     i = batch.schema.get_field_index(name)
     return None if i < 0 else batch.column(i)
 
 
-def _frames_column(batch: pa.RecordBatch) -> np.ndarray | None:
-    col = _column(batch, "frame")
+def frame_numbers(batch: pa.RecordBatch) -> np.ndarray | None:
+    """The `frame` timeline of a chunk's record batch, or None."""
+    col = column(batch, "frame")
     return None if col is None else col.to_numpy(zero_copy_only=False).astype(np.int64)
 
 
-def _first_values(col: pa.Array) -> list:
+def first_values(col: pa.Array) -> list:
     """The first instance of each row of a list column (None for empty or null rows)."""
     return [row[0] if row else None for row in col.to_pylist()]
 
@@ -134,7 +149,7 @@ def _decode(path: Path, frame: int, blob: bytes) -> np.ndarray:
 
 def _blobs(batch: pa.RecordBatch) -> list[bytes | None]:
     """Each row's first blob as bytes, straight from the Arrow buffers."""
-    col = _column(batch, "EncodedImage:blob")
+    col = column(batch, "EncodedImage:blob")
     if col is None:
         return [None] * batch.num_rows
     out: list[bytes | None] = []
@@ -151,10 +166,10 @@ def _read_frames(path: Path, images: list[pa.RecordBatch]) -> tuple[np.ndarray, 
     """(T, H, W, 3) RGB frames in frame order and the `time` of each (seconds, NaN if absent)."""
     by_frame: dict[int, tuple[bytes, float]] = {}
     for batch in images:
-        frames = _frames_column(batch)
+        frames = frame_numbers(batch)
         if frames is None:
             continue
-        time_col = _column(batch, "time")
+        time_col = column(batch, "time")
         times = (time_col.to_numpy(zero_copy_only=False).astype("timedelta64[ns]")
                  .astype(np.int64) * 1e-9
                  if time_col is not None else np.full(len(frames), np.nan))
@@ -179,10 +194,10 @@ def _read_frames(path: Path, images: list[pa.RecordBatch]) -> tuple[np.ndarray, 
 
 def _read_spec(path: Path, docs: list[pa.RecordBatch]) -> SceneSpec | None:
     for batch in docs:
-        col = _column(batch, "TextDocument:text")
+        col = column(batch, "TextDocument:text")
         if col is None:
             continue
-        for text in _first_values(col):
+        for text in first_values(col):
             if text is None:
                 continue
             try:
@@ -218,10 +233,10 @@ def _read_truth(points: dict[str, list[pa.RecordBatch]], logs: dict[str, list[pa
     def xy_of(name: str) -> np.ndarray:
         xy = np.full((n_frames, 2), np.nan)
         for batch in points.get(name, ()):
-            frames, col = _frames_column(batch), _column(batch, "Points2D:positions")
+            frames, col = frame_numbers(batch), column(batch, "Points2D:positions")
             if frames is None or col is None:
                 continue
-            for f, p in zip(frames, _first_values(col), strict=True):
+            for f, p in zip(frames, first_values(col), strict=True):
                 if p is not None and 0 <= f < n_frames:
                     xy[f] = p
         return xy
@@ -231,10 +246,10 @@ def _read_truth(points: dict[str, list[pa.RecordBatch]], logs: dict[str, list[pa
     for i, name in enumerate(names):
         changes: list[tuple[int, str]] = []
         for batch in logs.get(name, ()):
-            frames, col = _frames_column(batch), _column(batch, "TextLog:text")
+            frames, col = frame_numbers(batch), column(batch, "TextLog:text")
             if frames is None or col is None:
                 continue
-            changes += [(int(f), t) for f, t in zip(frames, _first_values(col), strict=True)
+            changes += [(int(f), t) for f, t in zip(frames, first_values(col), strict=True)
                         if t is not None and 0 <= f < n_frames]
         changes.sort(key=lambda c: c[0])
         for f, text in changes:

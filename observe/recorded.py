@@ -12,14 +12,13 @@ document. The number of frames comes from the `camera/image` frame index (blobs 
 from __future__ import annotations
 
 import json
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
-from rerun.chunk import RrdReader
 
+from observe.io import column, first_values, frame_numbers, open_stream
 from observe.log import SCORES_PATH, TRACKS_PATH
 from observe.stage_log import BEHAVIOURS_PATH, MODEL_PATH
 from world.errors import ImitateError
@@ -66,39 +65,10 @@ def _fail(path: Path, why: str, fix: str) -> ImitateError:
     return ImitateError(f"cannot read perception from {str(path)!r}: {why}; {fix}")
 
 
-def _column(batch: pa.RecordBatch, name: str) -> pa.Array | None:
-    i = batch.schema.get_field_index(name)
-    return None if i < 0 else batch.column(i)
-
-
-def _frames(batch: pa.RecordBatch) -> np.ndarray | None:
-    col = _column(batch, "frame")
-    return None if col is None else col.to_numpy(zero_copy_only=False).astype(np.int64)
-
-
-def _first_values(col: pa.Array) -> list:
-    """The first instance of each row of a list column (None for empty or null rows)."""
-    return [row[0] if row else None for row in col.to_pylist()]
-
-
 def _stream(path: Path):
     if not path.is_file():
         raise _fail(path, "there is no such file", "give the path of an .rrd recording")
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # a footer-less (legacy) file is still readable
-            reader = RrdReader(path)
-            if not reader.recordings():
-                raise _fail(path, "it holds no recording", "record one with `imitate demo`")
-            try:
-                return reader.store().stream()  # from the footer's manifest
-            except (ValueError, RuntimeError):
-                return reader.stream()
-    except (RuntimeError, OSError) as exc:
-        detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise _fail(path, f"it is not a readable Rerun .rrd file ({detail})",
-                    "give an .rrd file written by Rerun, e.g. by `imitate demo --observe`"
-                    ) from None
+    return open_stream(path)
 
 
 def _n_frames(path: Path) -> int:
@@ -107,7 +77,7 @@ def _n_frames(path: Path) -> int:
     chunks = _stream(path).filter(content=f"/{IMAGE_PATH}",
                                   components="EncodedImage:media_type").to_chunks()
     for chunk in chunks:
-        frames = _frames(chunk.to_record_batch())
+        frames = frame_numbers(chunk.to_record_batch())
         if frames is not None and frames.size:
             last = max(last, int(frames.max()))
     if last < 0:
@@ -118,9 +88,9 @@ def _n_frames(path: Path) -> int:
 
 def _text_of(batches: list[pa.RecordBatch], component: str) -> str | None:
     for batch in batches:
-        col = _column(batch, component)
+        col = column(batch, component)
         if col is not None:
-            for text in _first_values(col):
+            for text in first_values(col):
                 if text is not None:
                     return text
     return None
@@ -157,15 +127,15 @@ def read_perception(path: str | Path) -> RecordedPerception:
     for k, tid in enumerate(ids):
         label = ""
         for batch in points[tid]:
-            frames, pos = _frames(batch), _column(batch, "Points2D:positions")
-            lab = _column(batch, "Points2D:labels")
+            frames, pos = frame_numbers(batch), column(batch, "Points2D:positions")
+            lab = column(batch, "Points2D:labels")
             if frames is None or pos is None:
                 continue
-            for f, p in zip(frames, _first_values(pos), strict=True):
+            for f, p in zip(frames, first_values(pos), strict=True):
                 if p is not None and 0 <= f < n_frames:
                     xy[f, k] = p
             if lab is not None and not label:
-                label = next((t for t in _first_values(lab) if t), "")
+                label = next((t for t in first_values(lab) if t), "")
         labels.append(label)
 
     starts: list[tuple[tuple[int, str], ...]] = []
@@ -173,9 +143,9 @@ def read_perception(path: str | Path) -> RecordedPerception:
     for tid in ids:
         changes: list[tuple[int, str]] = []
         for batch in logs.get(tid, ()):
-            frames, col = _frames(batch), _column(batch, "TextLog:text")
+            frames, col = frame_numbers(batch), column(batch, "TextLog:text")
             if frames is not None and col is not None:
-                changes += [(int(f), t) for f, t in zip(frames, _first_values(col), strict=True)
+                changes += [(int(f), t) for f, t in zip(frames, first_values(col), strict=True)
                             if t is not None]
         changes.sort(key=lambda c: c[0])
         starts.append(tuple((f, t.split(" ", 1)[0]) for f, t in changes))

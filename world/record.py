@@ -38,11 +38,16 @@ EPISODE_PATH = "world/episode"
 _RECORDING_NAMESPACE = uuid.UUID("6f1d6c1e-2f7a-4b8e-9a53-0c4f1f7e5a10")
 
 
+def recording_id(*parts: object) -> str:
+    """A recording id fixed by what made the recording: same parts, same id (so same runs give
+    recordings that `rerun rrd compare` finds equal)."""
+    return str(uuid.uuid5(_RECORDING_NAMESPACE, "/".join(str(p) for p in parts)))
+
+
 def recording_id_for(episode: Episode) -> str:
     """A recording id fixed by task, seed and scene: same run, same id."""
     scene_sha = hashlib.sha256(episode.spec.to_json().encode()).hexdigest()[:16]
-    key = f"{episode.spec.task}/{episode.seed}/{episode.agent}/{scene_sha}"
-    return str(uuid.uuid5(_RECORDING_NAMESPACE, key))
+    return recording_id(episode.spec.task, episode.seed, episode.agent, scene_sha)
 
 
 def _set_frame(rec: rr.RecordingStream, frame: int, period_s: float) -> None:
