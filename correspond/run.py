@@ -18,14 +18,12 @@ from correspond.execute import execute_policy
 from correspond.internal_model import InternalModel, cached_internal_model
 from correspond.learn import Demonstration, IterationRecord, Learner, learn
 from correspond.search import astar
-from observe.fluents import fluents_from_tracks
-from observe.model import DemonstrationModel, demonstration_model
-from observe.segment import segment_fluents
-from observe.track import track
+from observe.model import DemonstrationModel
+from observe.pipeline import observe_frames
 from world.demonstrator import run_demonstration
 from world.episode import Episode, target_bins
 from world.errors import ImitateError
-from world.generate import first_pit_ahead, generate_scene
+from world.generate import generate_scene
 from world.spec import SceneSpec
 
 TRANSFER_SEED_OFFSET = 100_000
@@ -69,12 +67,6 @@ class LearnOutcome:
     learner: Learner
 
 
-def observe_demonstration(episode: Episode) -> DemonstrationModel:
-    """Frames and camera model only -> the time-sliced demonstration model."""
-    tracks = track(episode.frames, episode.camera, episode.frame_period_s)
-    return demonstration_model(segment_fluents(fluents_from_tracks(tracks)))
-
-
 def pusher_can_solve(spec: SceneSpec, model: InternalModel) -> bool:
     """Some state of the robot's own model has every item in one of its goal bins."""
     goals = target_bins(spec)
@@ -83,26 +75,6 @@ def pusher_can_solve(spec: SceneSpec, model: InternalModel) -> bool:
     for i, g in enumerate(goals):
         ok &= np.isin(places[:, i], g)
     return bool(ok.any())
-
-
-def reachable_by_pushing(spec: SceneSpec) -> bool:
-    """A quick necessary condition (see `world.generate.pushable_variant`): the first pit ahead
-    of every item, pushed away from the cart, is one of its goals."""
-    return all(
-        first_pit_ahead(spec, o.x_m) in goals
-        for o, goals in zip(spec.objects, target_bins(spec), strict=True)
-    )
-
-
-def prepare_layout(
-    task: str, seed: int, n_objects: int, config: InternalModelConfig, cache_dir: Path,
-    spec: SceneSpec | None = None,
-) -> Layout:
-    spec = spec or generate_scene(task, seed, n_objects, for_pusher=True)
-    episode = run_demonstration(spec, seed)
-    observed = observe_demonstration(episode)
-    model = cached_internal_model(spec, config, np.random.default_rng(seed), cache_dir)
-    return Layout(seed, spec, episode, observed, model)
 
 
 def solvable_layouts(
@@ -125,13 +97,11 @@ def solvable_layouts(
                 "the pusher; try another seed or fewer objects"
             )
         spec = generate_scene(task, seed, n_objects, for_pusher=True)
-        if not reachable_by_pushing(spec):
-            skipped.append(seed)
-            seed += 1
-            continue
-        layout = prepare_layout(task, seed, n_objects, config, cache_dir, spec)
-        if pusher_can_solve(layout.spec, layout.model):
-            layouts.append(layout)
+        model = cached_internal_model(spec, config, np.random.default_rng(seed), cache_dir)
+        if pusher_can_solve(spec, model):
+            episode = run_demonstration(spec, seed)
+            observed = observe_frames(episode.frames, episode.camera, episode.frame_period_s).model
+            layouts.append(Layout(seed, spec, episode, observed, model))
             if progress is not None:
                 progress(len(layouts))
         else:
