@@ -4,23 +4,29 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rich.console import Console
 from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from imitate.args import float_in, input_file, int_in, output_path
+from imitate.args import add_model_arguments, float_in, input_file, int_in, output_path
 from imitate.files import write_json_atomic
 from world.demonstrator import run_demonstration
 from world.episode import Episode
 from world.errors import ImitateError
 from world.generate import MAX_OBJECTS, generate_scene
 from world.record import log_episode, recording_id_for, save_episode, write_recording
-from world.spec import TASKS, SceneSpec, load_scene
+from world.spec import MAX_IMPULSE_FRACTION, TASKS, SceneSpec, load_scene
+
+if TYPE_CHECKING:
+    from correspond.match_log import Match
+    from observe.pipeline import Observation
 
 DEFAULT_OBJECTS = 3
+DEFAULT_MATCH_ITERATIONS = 30
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -37,6 +43,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help=f"number of objects in a generated scene (default {DEFAULT_OBJECTS})")
     p.add_argument("--noise", type=float_in(0.0, 64.0), default=None, metavar="SIGMA",
                    help="camera Gaussian noise sigma in grey levels, 0..64")
+    p.add_argument("--impulse", type=float_in(0.0, MAX_IMPULSE_FRACTION), default=None,
+                   metavar="FRACTION",
+                   help="camera impulse noise: this fraction of the pixels of every frame turns "
+                   f"black or white (dead and hot pixels), 0..{MAX_IMPULSE_FRACTION:g}")
+    p.add_argument("--for-pusher", action="store_true",
+                   help="generate a layout the pusher's body can solve (it cannot pass items)")
     p.add_argument("--scene", type=input_file((".toml", ".json")), metavar="FILE",
                    help="scene file (.toml or .json) instead of a generated scene")
     p.add_argument("--out", type=output_path(".rrd"), required=True, metavar="PATH.rrd",
@@ -46,6 +58,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--observe", action="store_true",
                    help="also run perception on the frames and write its output into the same "
                    "recording (the report gains the `imitate observe` keys under `observe`)")
+    p.add_argument("--match", action="store_true",
+                   help="also match the observed demonstration with the pusher (implies "
+                   "--observe): its internal model (cached), D learned briefly from --seed, the "
+                   "A* state mapping and the policy's reward in the physics, into the same "
+                   "recording (the report gains `match`)")
+    p.add_argument("--iterations", type=int_in(1, 1000), default=None, metavar="M",
+                   help="with --match: at most M learning iterations, stopping at the first with "
+                   f"reward 0 (default {DEFAULT_MATCH_ITERATIONS})")
+    add_model_arguments(p)
     p.set_defaults(run=run)
 
 
@@ -65,10 +86,23 @@ def scene_for(args: argparse.Namespace) -> SceneSpec:
             raise ImitateError(
                 f"--task is required without --scene; choose one of {', '.join(TASKS)}"
             )
-        spec = generate_scene(args.task, args.seed, args.objects or DEFAULT_OBJECTS)
+        spec = generate_scene(args.task, args.seed, args.objects or DEFAULT_OBJECTS,
+                              for_pusher=args.for_pusher)
     if args.noise is not None:
         spec = spec.with_camera(noise_sigma=args.noise)
+    if args.impulse is not None:
+        spec = spec.with_camera(impulse_fraction=args.impulse)
     return spec
+
+
+def check_arguments(args: argparse.Namespace) -> None:
+    """Combinations argparse cannot check alone."""
+    if args.report is not None and args.report.resolve() == args.out.resolve():
+        raise ImitateError("--report and --out name the same file; give two paths")
+    if args.for_pusher and args.scene is not None:
+        raise ImitateError("--for-pusher applies to generated scenes; drop it or drop --scene")
+    if args.iterations is not None and not args.match:
+        raise ImitateError("--iterations applies to --match; add --match or drop --iterations")
 
 
 def report_of(episode: Episode, out: str, wall_s: float) -> dict[str, Any]:
@@ -90,9 +124,13 @@ def report_of(episode: Episode, out: str, wall_s: float) -> dict[str, Any]:
     }
 
 
-def observe_episode(episode: Episode, out: Path) -> dict[str, Any]:
+def observe_episode(episode: Episode, out: Path,
+                    match_with: Callable[[Observation], Match] | None = None
+                    ) -> tuple[dict[str, Any], Match | None]:
     """Perceive the episode's frames, score them against its truth as a recording holds it,
-    and write episode and observation into one recording; returns the observe report keys."""
+    optionally match the observed demonstration (`match_with`), and write it all into one
+    recording; returns the observe report keys and the match."""
+    from correspond.match_log import log_match
     from imitate.cmd_observe import observe_report
     from observe.io import recorded_truth
     from observe.log import log_observation, observe_blueprint
@@ -102,20 +140,36 @@ def observe_episode(episode: Episode, out: Path) -> dict[str, Any]:
     truth = recorded_truth(episode)
     scores = score(obs, truth.xy_px, truth.labels)
     alignment = truth_alignment(obs, truth.xy_px)
+    match = match_with(obs) if match_with is not None else None
 
     def log(rec) -> None:
         log_episode(episode, rec)
         log_observation(rec, obs, scores, alignment)
+        if match is not None:
+            rec.reset_time()
+            log_match(rec, match)
 
     blueprint = observe_blueprint(obs.tracks.track_ids, True)
     write_recording(out, recording_id_for(episode), f"{episode.spec.task} seed {episode.seed}",
                     blueprint, log)
-    return observe_report(obs, scores)
+    return observe_report(obs, scores), match
+
+
+def matcher(args: argparse.Namespace, episode: Episode) -> Callable[[Observation], Match]:
+    """Matching of an observation of `episode` with the arguments' model and learn configs."""
+    from correspond.config import InternalModelConfig, LearnConfig, default_cache_dir
+    from correspond.match_log import match_demonstration
+
+    model_config = InternalModelConfig(n_locations=args.locations).validate()
+    learn_config = LearnConfig(iterations=args.iterations or DEFAULT_MATCH_ITERATIONS,
+                               stop_after_solved=1).validate()
+    cache = args.cache or default_cache_dir()
+    return lambda obs: match_demonstration(episode.spec, episode.seed, obs.model, model_config,
+                                           learn_config, cache)
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.report is not None and args.report.resolve() == args.out.resolve():
-        raise ImitateError("--report and --out name the same file; give two paths")
+    check_arguments(args)
     spec = scene_for(args)
     with Progress(
         TextColumn(f"[bold]{spec.task}[/] seed {args.seed}: {{task.description}}"),
@@ -131,16 +185,22 @@ def run(args: argparse.Namespace) -> int:
                                     progress=lambda n: bar.update(job, completed=n))
         wall_s = time.perf_counter() - start
         bar.update(job, total=episode.n_frames, completed=episode.n_frames)
-        observed = None
-        if args.observe:
-            bar.add_task("perceive frames", total=None)
-            observed = observe_episode(episode, args.out)
+        observed = match = None
+        if args.observe or args.match:
+            bar.add_task("perceive and match frames" if args.match else "perceive frames",
+                         total=None)
+            observed, match = observe_episode(
+                episode, args.out, matcher(args, episode) if args.match else None)
         else:
             bar.add_task("write recording", total=None)
             save_episode(episode, args.out)
     report = report_of(episode, str(args.out), wall_s)
     if observed is not None:
         report["observe"] = observed
+    if match is not None:
+        from correspond.match_log import match_report
+
+        report["match"] = match_report(match)
     if args.report is not None:
         write_json_atomic(args.report, report)
     print_summary(report, args.report)
@@ -164,6 +224,12 @@ def print_summary(report: dict[str, Any], report_path: Path | None) -> None:
         rows.insert(-2, ("perception", f"{o['frames_per_second']:.0f} frames/s, tracking MOTA "
                                        f"{o['tracking']['mota']:.3f}, "
                                        f"{o['demonstration_states']} time slices"))
+    if "match" in report:
+        m = report["match"]
+        rows.insert(-2, ("pusher policy", f"{len(m['actions'])} actions, reward "
+                                          f"{m['reward']:g} after {m['iterations_run']} "
+                                          f"learning iteration(s), {m['internal_states']} "
+                                          "internal states"))
     if report_path is not None:
         rows.append(("report", escape(str(report_path))))
     console = Console(soft_wrap=True)

@@ -53,6 +53,8 @@ BLOCK_MIN_SQUARENESS = 0.008
 SPLIT_MIN_PEAK_RATIO = 0.45
 SPLIT_ITERATIONS = 6
 NOISY_SIGMA = 2.0
+IMPULSE_LEVEL = 96  # grey levels by which a dead or hot pixel stands out from its 3x3 median
+NOISY_IMPULSE_FRACTION = 0.0005  # clean renderings stay below 0.00015
 OPEN_KERNEL = np.ones((3, 3), np.uint8)
 NOISY_AGENT_MARGIN_PX = 3  # the opened agent mask loses its blurred rim
 
@@ -262,20 +264,38 @@ def noise_sigma(rgb: np.ndarray) -> float:
     return float(np.median(np.abs(r))) / (0.6745 * 6.0)
 
 
+def impulse_fraction(rgb: np.ndarray) -> float:
+    """Fraction of dead and hot pixels in a frame: pure black or white pixels that stand out
+    from their 3x3 median by more than `IMPULSE_LEVEL` in some channel. Near 0 for a clean
+    rendering (the white ball markers are wider than one pixel)."""
+    stand_out = cv2.absdiff(rgb, cv2.medianBlur(rgb, 3)).max(axis=2) > IMPULSE_LEVEL
+    extreme = (rgb.min(axis=2) == 255) | (rgb.max(axis=2) == 0)
+    return float(np.count_nonzero(stand_out & extreme)) / stand_out.size
+
+
+def is_noisy(rgb: np.ndarray) -> bool:
+    """The camera adds Gaussian or impulse noise: such frames are median-filtered."""
+    return noise_sigma(rgb) > NOISY_SIGMA or impulse_fraction(rgb) > NOISY_IMPULSE_FRACTION
+
+
 class Detector:
     """Per-frame detection. The agent kind ('hand', 'pusher') is fixed at the first frame that
     shows one; until then both are looked for. Whether frames are noisy is decided on the
-    first frame: noisy frames are median-filtered before segmentation."""
+    first frame: noisy frames are median-filtered before segmentation. Frames with impulse
+    noise alone (dead and hot pixels) are median-filtered too, which removes the impulses and
+    leaves sharp edges, so they are then segmented like clean frames."""
 
     def __init__(self) -> None:
         self.agent_kind: str | None = None
         self.noisy: bool | None = None
+        self.impulses: bool | None = None
 
     def prepare(self, rgb: np.ndarray) -> np.ndarray:
         """The frame to segment: itself, or median-filtered when the camera is noisy."""
         if self.noisy is None:
             self.noisy = noise_sigma(rgb) > NOISY_SIGMA
-        return denoise(rgb) if self.noisy else rgb
+            self.impulses = impulse_fraction(rgb) > NOISY_IMPULSE_FRACTION
+        return denoise(rgb) if self.noisy or self.impulses else rgb
 
     def in_range(self, hsv: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         """Pixels within an HSV box; on noisy frames opened with a 3x3 square, which removes
@@ -409,7 +429,7 @@ def detect_bins(rgb: np.ndarray, camera: CameraModel) -> tuple[BinObservation, .
     """Bins in a frame (the first one): pale-tinted pits, left to right. The floor surface is
     the top row of the pale fill; the interior spans the pale columns."""
     rgb = _rgb(rgb)
-    if noise_sigma(rgb) > NOISY_SIGMA:
+    if is_noisy(rgb):
         rgb = denoise(rgb)
     hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
     pale = cv2.inRange(hsv, PALE_LO, PALE_HI)
@@ -451,7 +471,8 @@ class IncrementalDetector(Detector):
         rgb = _rgb(rgb)
         prev, last = self.prev, self.last
         self.prev = rgb
-        if prev is None or last is None or prev.shape != rgb.shape or self.noisy:
+        if (prev is None or last is None or prev.shape != rgb.shape or self.noisy
+                or self.impulses):
             self.last = super().detect(rgb)
             return self.last
         h, w = rgb.shape[:2]

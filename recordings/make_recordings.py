@@ -1,8 +1,9 @@
 """Regenerate the reference recordings: `python recordings/make_recordings.py [--out DIR] [NAME]`.
 
-Each scene is one `imitate demo ... --observe` run (frames, truth and perception's outputs in one
-.rrd), with the seeds and arguments below. Same arguments, same bytes of data: `rerun rrd compare`
-finds a regenerated file equal to the committed one. See README.md in this directory.
+Each scene is one `imitate demo --for-pusher ... --match` run (frames, truth, perception's
+outputs and matching's outputs in one .rrd), with the seeds and arguments below. Same arguments,
+same bytes of data: `rerun rrd compare` finds a regenerated file equal to the committed one.
+See README.md in this directory.
 """
 
 from __future__ import annotations
@@ -24,23 +25,28 @@ class Scene:
     seed: int
     objects: int
     noise_sigma: float | None = None
+    impulse_fraction: float | None = None
 
     @property
     def file_name(self) -> str:
         return f"{self.name}.rrd"
 
-    def demo_args(self, out_dir: Path) -> list[str]:
+    def demo_args(self, out_dir: Path, cache_dir: Path | None = None) -> list[str]:
         args = ["demo", "--task", self.task, "--seed", str(self.seed),
-                "--objects", str(self.objects)]
+                "--objects", str(self.objects), "--for-pusher"]
         if self.noise_sigma is not None:
             args += ["--noise", f"{self.noise_sigma:g}"]
-        return args + ["--out", str(out_dir / self.file_name), "--observe"]
+        if self.impulse_fraction is not None:
+            args += ["--impulse", f"{self.impulse_fraction:g}"]
+        if cache_dir is not None:
+            args += ["--cache", str(cache_dir)]
+        return args + ["--out", str(out_dir / self.file_name), "--match"]
 
 
 SCENES = (
-    Scene("clean_seed1", "clean", 1, 2),
+    Scene("clean_seed0", "clean", 0, 2),
     Scene("sort_seed2", "sort", 2, 2),
-    Scene("throw_seed1", "throw", 1, 2),
+    Scene("throw_seed1_impulse", "throw", 1, 2, impulse_fraction=0.003),
 )
 
 
@@ -51,13 +57,15 @@ def scene_named(name: str) -> Scene:
     raise KeyError(name)
 
 
-def make(scene: Scene, out_dir: Path) -> Path:
-    """Write one scene's recording into `out_dir` through the `imitate demo` command line."""
+def make(scene: Scene, out_dir: Path, cache_dir: Path | None = None) -> Path:
+    """Write one scene's recording into `out_dir` through the `imitate demo` command line;
+    internal models come from `cache_dir` (default: the usual cache), built there if absent."""
     from imitate.cli import main
 
-    code = main(scene.demo_args(out_dir))
+    args = scene.demo_args(out_dir, cache_dir)
+    code = main(args)
     if code != 0:
-        raise RuntimeError(f"imitate {' '.join(scene.demo_args(out_dir))} exited with {code}")
+        raise RuntimeError(f"imitate {' '.join(args)} exited with {code}")
     return out_dir / scene.file_name
 
 

@@ -168,8 +168,10 @@ class Renderer:
 
 
 def apply_effects(rgb: np.ndarray, camera: CameraConfig, rng: np.random.Generator) -> np.ndarray:
-    """Brightness, Gaussian blur and Gaussian noise, in that order; returns a new image."""
-    if camera.brightness == 0 and camera.blur_sigma_px == 0 and camera.noise_sigma == 0:
+    """Brightness, Gaussian blur, Gaussian noise and impulse noise, in that order; returns a
+    new image (or `rgb` itself when the camera has no effects)."""
+    if (camera.brightness == 0 and camera.blur_sigma_px == 0 and camera.noise_sigma == 0
+            and camera.impulse_fraction == 0):
         return rgb
     img = rgb.astype(np.float32)
     if camera.brightness:
@@ -178,4 +180,19 @@ def apply_effects(rgb: np.ndarray, camera: CameraConfig, rng: np.random.Generato
         img = cv2.GaussianBlur(img, (0, 0), camera.blur_sigma_px)
     if camera.noise_sigma > 0:
         img += rng.normal(0.0, camera.noise_sigma, size=img.shape).astype(np.float32)
-    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+    out = np.clip(np.rint(img), 0, 255).astype(np.uint8)
+    if camera.impulse_fraction > 0:
+        add_impulse_noise(out, camera.impulse_fraction, rng)
+    return out
+
+
+def add_impulse_noise(rgb: np.ndarray, fraction: float, rng: np.random.Generator) -> None:
+    """Dead and hot pixels, in place: round(fraction * pixels) distinct pixels, drawn from
+    `rng`, each set to black or white (all channels) with equal odds."""
+    h, w = rgb.shape[:2]
+    n = int(round(fraction * h * w))
+    if n == 0:
+        return
+    where = rng.choice(h * w, size=n, replace=False)
+    level = rng.integers(0, 2, size=n, dtype=np.uint8) * np.uint8(255)
+    rgb.reshape(h * w, -1)[where] = level[:, None]

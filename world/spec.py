@@ -78,6 +78,9 @@ class PhysicsConfig:
             )
 
 
+MAX_IMPULSE_FRACTION = 0.1
+
+
 @dataclass(frozen=True)
 class CameraConfig:
     """Image size and optional camera effects (applied after drawing, never to masks)."""
@@ -87,6 +90,7 @@ class CameraConfig:
     noise_sigma: float = 0.0
     blur_sigma_px: float = 0.0
     brightness: float = 0.0
+    impulse_fraction: float = 0.0  # dead/hot pixels per frame, a fraction of all pixels
 
     def validate(self, arena: ArenaSpec) -> None:
         if not (32 <= self.width_px <= 4096 and 32 <= self.height_px <= 4096):
@@ -106,6 +110,11 @@ class CameraConfig:
             raise SceneError(f"camera.blur_sigma_px={self.blur_sigma_px!r} is outside [0, 8]")
         if not -128.0 <= self.brightness <= 128.0:
             raise SceneError(f"camera.brightness={self.brightness!r} is outside [-128, 128]")
+        if not 0.0 <= self.impulse_fraction <= MAX_IMPULSE_FRACTION:
+            raise SceneError(
+                f"camera.impulse_fraction={self.impulse_fraction!r} is outside "
+                f"[0, {MAX_IMPULSE_FRACTION:g}]; give a fraction of the pixels, e.g. 0.005"
+            )
 
 
 @dataclass(frozen=True)
@@ -238,7 +247,13 @@ class SceneSpec:
         return replace(self, camera=replace(self.camera, **changes)).validate()
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        """All fields, except `camera.impulse_fraction` when it is 0: scenes without impulse
+        noise keep the JSON (and so the recording ids and model cache keys) they had before
+        the field existed."""
+        d = asdict(self)
+        if self.camera.impulse_fraction == 0.0:
+            del d["camera"]["impulse_fraction"]
+        return d
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=2, sort_keys=True)
