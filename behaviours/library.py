@@ -27,11 +27,15 @@ from pathlib import Path
 
 import numpy as np
 
-from behaviours.sarsa import Instance, Problem, SarsaResult
+from behaviours.sarsa import Instance, Problem, SarsaResult, greedy_action
+from correspond.features import match_items
 from correspond.internal_model import InternalModel
+from correspond.search import Proposals
+from observe.model import DemonstrationModel
 from world.episode import target_bins
 from world.errors import ImitateError
 from world.spec import SceneSpec
+from world.vocabulary import Behaviour
 
 MOVE_OFFSETS = (-2, -1, 1, 2)
 N_PUSHES = 4
@@ -95,6 +99,48 @@ def generic_problem(instances: list[GenericInstance]) -> Problem:
         encode=lambda i, s: int(instances[i].codes[s]),
         to_action=lambda i, s, a: int(instances[i].actions[s, a]),
     )
+
+
+def library_proposals(library: Library, spec: SceneSpec, model: InternalModel,
+                      observed: DemonstrationModel) -> Proposals:
+    """The library as correspond's search guide (`correspond.search.astar`): at node (s, j), for
+    every item whose observed behaviour at slice j has a policy for its shape, that policy's
+    greedy action in s (none if it would STOP). None (no guidance) where no item's behaviour is
+    in the library, or where a policy never met s's code in training."""
+    track_of = match_items(spec, observed)
+    per_slice: list[list[tuple[LibraryEntry, np.ndarray, np.ndarray]]] = []
+    tables: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    for j in range(observed.n_slices):
+        known = []
+        for item, track in enumerate(track_of):
+            code = int(observed.behaviour[j, track])
+            shape = spec.objects[item].shape
+            entry = library.get(Behaviour(code).name, shape) if code >= 0 else None
+            if entry is not None:
+                if item not in tables:
+                    tables[item] = relative_encoding(spec, model, item)
+                known.append((entry, *tables[item]))
+        per_slice.append(known)
+    memo: dict[tuple[int, int], list[int] | None] = {}
+
+    def proposals(s: int, j: int) -> list[int] | None:
+        if (s, j) not in memo:
+            if not per_slice[j]:
+                memo[s, j] = None
+            else:
+                chosen: list[int] | None = []
+                for entry, codes, actions in per_slice[j]:
+                    x = int(codes[s])
+                    if not entry.visits[x].any():
+                        chosen = None
+                        break
+                    a = greedy_action(entry.q[x], entry.visits[x])
+                    if a < N_GENERIC_ACTIONS:
+                        chosen.append(int(actions[s, a]))
+                memo[s, j] = chosen
+        return memo[s, j]
+
+    return proposals
 
 
 @dataclass(frozen=True)

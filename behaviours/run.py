@@ -3,23 +3,25 @@
 1. Layouts of a task (demonstration, perception, internal model) and one learned D.
 2. Behaviour instances: for object k, every change of its state between slices j and j + 1
    (label = the behaviour it leaves slice j with). The start internal state is the A* state
-   mapping under D at slice j (the last path node at j); stopping in s pays -D(s, j + 1). The
-   end internal state is the best STOP state: max over s within `max_steps` of the start of
-   -D(s, j + 1) - step_cost * steps.
+   mapping under D at slice j (the last path node at j); stopping in s pays -D(s, j + 1), and
+   less than any such value if another item has left its place (a behaviour is one object's).
+   The end internal state is the best STOP state: max over s within `max_steps` of the start
+   of that reward - step_cost * steps.
 3. SARSA per instance; its greedy policy runs in the physics from the start state placed in
    pymunk, and succeeds if every item ends where the end state has it (in the same bin, or on
    the floor within half a location spacing of its place).
 4. Generic policies per (label, shape) trained over the demonstration layouts, tested on unseen
    layouts; they form the library.
-5. Library speedup on a new layout: imitating its demonstration by chaining the library's
-   policies over its observed behaviours, against learning D from scratch.
+5. Library speedup on new layouts: learning D from scratch on each one's demonstration, with
+   the library guiding correspond's A* (the action each item's policy takes for the behaviour
+   it shows at that slice costs a tenth of D) against without it.
 """
 
 from __future__ import annotations
 
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +32,7 @@ from behaviours.library import (
     Library,
     LibraryEntry,
     generic_problem,
+    library_proposals,
     load_library,
     relative_encoding,
     save_library,
@@ -47,7 +50,7 @@ from correspond.config import InternalModelConfig, LearnConfig
 from correspond.execute import execute_policy
 from correspond.features import match_items
 from correspond.internal_model import InternalModel, Simulator
-from correspond.learn import Learner, learn
+from correspond.learn import Demonstration, Learner, learn
 from correspond.run import Layout, solvable_layouts
 from correspond.search import astar
 from world.episode import Episode
@@ -65,6 +68,8 @@ class BehaviourConfig:
     d_layouts: int = 2  # layouts D is learned on (the first ones)
     d_iterations: int = 30
     n_unseen: int = 10
+    n_new: int = 5  # new layouts the library's speedup is measured on
+    guided_iterations: int = 5  # then the library is set aside
     sarsa: SarsaConfig = field(default_factory=SarsaConfig)
     generic_episodes: int = 20000
 
@@ -75,6 +80,11 @@ class BehaviourConfig:
             raise ImitateError(f"d_layouts={self.d_layouts} is outside [1, 10]")
         if not 0 <= self.n_unseen <= 100:
             raise ImitateError(f"n_unseen={self.n_unseen} is outside [0, 100]")
+        if not 1 <= self.n_new <= 20:
+            raise ImitateError(f"n_new={self.n_new} is outside [1, 20]")
+        if not 1 <= self.guided_iterations <= self.d_iterations:
+            raise ImitateError(f"guided_iterations={self.guided_iterations} is outside "
+                               f"[1, d_iterations={self.d_iterations}]")
         InternalModelConfig(n_locations=self.n_locations).validate()
         self.sarsa.validate()
         return self
@@ -127,6 +137,23 @@ def best_stop(successors: np.ndarray, start: int, stop_reward: np.ndarray,
     return max(depth, key=lambda s: (stop_reward[s] - config.step_cost * depth[s], -depth[s]))
 
 
+def own_stop_reward(model: InternalModel, start: int, item: int, cost: np.ndarray) -> np.ndarray:
+    """(S,) -D(s, end slice), and below every such value where another item left its place in
+    `start`: a behaviour is one object's, so performing it must leave the others alone."""
+    reward = -cost.astype(np.float64)
+    moved = np.ones(len(reward), dtype=bool)
+    moved[own_states(model, start, item)] = False
+    reward[moved] = reward.min() - 1.0
+    return reward
+
+
+def own_states(model: InternalModel, start: int, item: int) -> np.ndarray:
+    """The states that differ from `start` only in the cart and `item`: where a behaviour of
+    that item can be under way."""
+    others = [1 + i for i in range(model.states.shape[1] - 1) if i != item]
+    return np.flatnonzero((model.states[:, others] == model.states[start, others]).all(axis=1))
+
+
 def behaviour_instances(k: int, layout: Layout, cost: np.ndarray,
                         config: SarsaConfig) -> list[BehaviourInstance]:
     observed, model = layout.observed, layout.model
@@ -138,8 +165,8 @@ def behaviour_instances(k: int, layout: Layout, cost: np.ndarray,
             code = int(observed.behaviour[j, track])
             if observed.state_index[j + 1, track] == observed.state_index[j, track] or code < 0:
                 continue
-            stop_reward = -cost[:, j + 1]
             start = int(mapping[j])
+            stop_reward = own_stop_reward(model, start, item, cost[:, j + 1])
             out.append(BehaviourInstance(
                 layout=k, item=item, shape=layout.spec.objects[item].shape,
                 label=Behaviour(code).name, start_slice=j, start=start,
@@ -207,20 +234,34 @@ class GenericTest:
 
 
 @dataclass(frozen=True)
-class Speedup:
-    seed: int
-    nodes_without: int
-    iterations_without: int | None
-    nodes_with: int
-    iterations_with: int | None
-    library_reward: float
-    library_actions: tuple[int, ...]
+class Imitation:
+    """Learning D on one demonstration until exploitation earns reward 0."""
 
-    @property
-    def ratio(self) -> float | None:
-        if self.iterations_without is None or self.iterations_with is None:
-            return None
-        return self.nodes_without / max(1, self.nodes_with)
+    nodes: int  # A* nodes expanded, both searches of every iteration run
+    iterations: int  # iterations run: up to and including the first 0, else all of them
+    solved: bool  # exploitation earned 0 (if not, both counts are lower bounds)
+
+
+@dataclass(frozen=True)
+class Speedup:
+    """One new layout imitated from scratch and with the library guiding the search."""
+
+    seed: int
+    without: Imitation
+    with_library: Imitation
+    guided_reward: float  # the library-guided search's first policy, executed
+
+
+def speedup_ratios(speedups: tuple[Speedup, ...]) -> tuple[float | None, float | None]:
+    """(nodes, iterations) without the library over with it, summed over the new layouts; an
+    imitation that never earned 0 counts what it spent (a lower bound on its cost)."""
+    if not speedups:
+        return None, None
+    nodes = sum(s.without.nodes for s in speedups) / max(
+        1, sum(s.with_library.nodes for s in speedups))
+    iterations = (sum(s.without.iterations for s in speedups)
+                  / sum(s.with_library.iterations for s in speedups))
+    return nodes, iterations
 
 
 @dataclass(frozen=True)
@@ -232,7 +273,7 @@ class BehaviourOutcome:
     learned: tuple[LearnedBehaviour, ...]
     library: Library
     generic: tuple[GenericTest, ...]
-    speedup: Speedup
+    speedups: tuple[Speedup, ...]
 
 
 def learn_distance(layouts: list[Layout], config: BehaviourConfig, seed: int) -> Learner:
@@ -253,7 +294,8 @@ def generic_instances(layouts: list[Layout], instances: list[BehaviourInstance])
             cache[key] = relative_encoding(layout.spec, layout.model, inst.item)
         codes, actions = cache[key]
         out.append(GenericInstance(
-            Instance(layout.model.successors, inst.start, inst.stop_reward), codes, actions))
+            Instance(layout.model.successors, inst.start, inst.stop_reward,
+                     own_states(layout.model, inst.start, inst.item)), codes, actions))
     return out
 
 
@@ -287,52 +329,31 @@ def test_generic(layouts: list[Layout], instances: list[BehaviourInstance], libr
     return tuple(tests)
 
 
-def library_policy(layout: Layout, library: Library, max_steps: int) -> tuple[tuple[int, ...], int]:
-    """Imitate a demonstration by chaining the library's policies over its observed behaviours,
-    in slice order, from the model's start: (actions, states visited = policy expansions)."""
-    observed, model = layout.observed, layout.model
-    track_of = match_items(layout.spec, observed)
-    segments = []
-    for item, track in enumerate(track_of):
-        for j in range(observed.n_slices - 1):
-            code = int(observed.behaviour[j, track])
-            if code >= 0 and observed.state_index[j + 1, track] != observed.state_index[j, track]:
-                segments.append((j, item, Behaviour(code).name))
-    s, actions, expanded = model.start, [], 0
-    for _, item, label in sorted(segments):
-        entry = library.get(label, layout.spec.objects[item].shape)
-        if entry is None:
-            continue
-        codes, table = relative_encoding(layout.spec, model, item)
-        g = GenericInstance(Instance(model.successors, s, np.zeros(model.n_states)), codes, table)
-        rollout = greedy_rollout(generic_problem([g]), entry.as_result(), 0, max_steps)
-        expanded += len(rollout.states)
-        actions += rollout.actions
-        s = rollout.states[-1]
-    return tuple(actions), expanded
+def imitate(demo: Demonstration, config: BehaviourConfig, seed: int,
+            iterations: int) -> tuple[Imitation, float]:
+    """Learn D (seeded) on one demonstration until exploitation earns 0: (the cost of getting
+    there, the reward of the first exploitation policy)."""
+    _, history = learn([demo], LearnConfig(iterations=iterations, stop_after_solved=1),
+                       np.random.default_rng(seed), torch.Generator().manual_seed(seed))
+    solved = history[-1].current_reward == 0.0
+    return (Imitation(sum(r.nodes_expanded for r in history), len(history), solved),
+            history[0].current_reward)
 
 
 def measure_speedup(layout: Layout, library: Library, config: BehaviourConfig) -> Speedup:
-    """Nodes expanded and iterations until the executed policy earns reward 0: learning D from
-    scratch (A* with h = 0, both searches per iteration) against the library's policy first,
-    falling back to learning if it does not earn 0."""
-    _, history = learn([layout.as_demonstration()],
-                             LearnConfig(iterations=config.d_iterations, stop_after_solved=1),
-                             np.random.default_rng(layout.seed),
-                             torch.Generator().manual_seed(layout.seed))
-    first = next((r.iteration for r in history if r.current_reward == 0.0), None)
-    upto = history if first is None else history[: first + 1]
-    nodes_without = sum(r.nodes_expanded for r in upto)
-    iterations_without = None if first is None else first + 1
-    actions, expanded = library_policy(layout, library, config.sarsa.max_steps)
-    reward = execute_policy(layout.spec, layout.model, actions, layout.seed)[1]
-    if reward == 0.0:
-        nodes_with, iterations_with = expanded, 1
-    else:
-        nodes_with = expanded + nodes_without
-        iterations_with = None if first is None else 1 + iterations_without
-    return Speedup(layout.seed, nodes_without, iterations_without, nodes_with, iterations_with,
-                   reward, actions)
+    """Nodes expanded and iterations until the executed policy earns reward 0 on a new layout:
+    learning D from scratch, against the same learning with the library guiding the search. If
+    the guided learning has not earned 0 within `guided_iterations`, the library is set aside:
+    learning starts again from scratch without it, and its cost is added."""
+    plain = layout.as_demonstration()
+    without, _ = imitate(plain, config, layout.seed, config.d_iterations)
+    guided = replace(plain, proposals=library_proposals(library, layout.spec, layout.model,
+                                                        layout.observed))
+    with_library, reward = imitate(guided, config, layout.seed, config.guided_iterations)
+    if not with_library.solved:
+        with_library = Imitation(with_library.nodes + without.nodes,
+                                 with_library.iterations + without.iterations, without.solved)
+    return Speedup(layout.seed, without, with_library, reward)
 
 
 def run_behaviours(
@@ -374,8 +395,8 @@ def run_behaviours(
                                      config.n_objects, model_config, cache_dir)
         generic = test_generic(unseen, instances_of(unseen), library, config)
     say("library speedup")
-    new, _ = solvable_layouts(task, seed + NEW_SEED_OFFSET, 1, config.n_objects, model_config,
-                              cache_dir)
-    speedup = measure_speedup(new[0], library, config)
+    new, _ = solvable_layouts(task, seed + NEW_SEED_OFFSET, config.n_new, config.n_objects,
+                              model_config, cache_dir)
+    speedups = tuple(measure_speedup(layout, library, config) for layout in new)
     return BehaviourOutcome(task, seed, config, tuple(layouts), tuple(learned), library,
-                            generic, speedup)
+                            generic, speedups)

@@ -55,11 +55,14 @@ class SarsaConfig:
 
 @dataclass(frozen=True)
 class Instance:
-    """One behaviour occurrence: the MDP it happens in, where it starts, what stopping pays."""
+    """One behaviour occurrence: the MDP it happens in, where it starts, what stopping pays.
+    `starts`, if given, are the states training episodes start from (exploring starts, so a
+    generic policy also knows what to do away from the demonstrated start)."""
 
     successors: np.ndarray  # (S, A) int, the internal model's most likely next states
     start: int
     stop_reward: np.ndarray  # (S,) float, minus D(s, end observed slice)
+    starts: np.ndarray | None = None  # (K,) int
 
 
 Encode = Callable[[int, int], int]  # (instance, internal state) -> Q row
@@ -120,7 +123,7 @@ def sarsa(problem: Problem, config: SarsaConfig, rng: np.random.Generator) -> Sa
         i = int(rng.integers(len(problem.instances))) if len(problem.instances) > 1 else 0
         inst = problem.instances[i]
         eps = config.epsilon + (config.epsilon_final - config.epsilon) * episode / config.episodes
-        s = inst.start
+        s = inst.start if inst.starts is None else int(inst.starts[rng.integers(len(inst.starts))])
         x = problem.encode(i, s)
         a = _choose(q[x], eps, rng)
         total = 0.0

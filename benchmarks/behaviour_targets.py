@@ -1,9 +1,12 @@
 """Measure issue 5's behaviour targets; prints the report's headline figures as JSON.
 
-    python benchmarks/behaviour_targets.py [--demos 20] [--unseen 10] [--seed 0]
+    python benchmarks/behaviour_targets.py [--demos 20] [--unseen 10] [--seed 0] [--d-layouts 2]
+        [--new 10]
 
 Targets: behaviour_success >= 0.9 over the instances in the demonstrations; generic policies
-succeed on >= 80% of the unseen layouts; library_speedup >= 2 on a new seed of clean.
+succeed on >= 80% of the unseen layouts; with the library, A* nodes expanded and learning
+iterations until reward 0 drop >= 2x on new seeds of clean (library_speedup,
+library_iteration_speedup).
 """
 
 from __future__ import annotations
@@ -24,14 +27,19 @@ def main() -> None:
     p.add_argument("--demos", type=int, default=20)
     p.add_argument("--unseen", type=int, default=10)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--d-layouts", type=int, default=2, help="layouts D is learned on")
+    p.add_argument("--new", type=int, default=10, help="new layouts for the library speedup")
     a = p.parse_args()
     start = time.perf_counter()
     with tempfile.TemporaryDirectory() as library:
-        outcome = run_behaviours("clean", a.seed, a.demos, BehaviourConfig(n_unseen=a.unseen),
-                                 default_cache_dir(), Path(library))
+        config = BehaviourConfig(d_layouts=min(a.d_layouts, a.demos), n_unseen=a.unseen,
+                                 n_new=a.new)
+        outcome = run_behaviours("clean", a.seed, a.demos, config, default_cache_dir(),
+                                 Path(library))
     report = report_of(outcome, time.perf_counter() - start)
     keys = ("demos", "behaviour_instances", "behaviour_success", "behaviour_optimal",
-            "generic_unseen_success", "generic_unseen_instance_success", "library_speedup",
+            "moving_instances", "moving_success", "generic_unseen_success",
+            "generic_unseen_instance_success", "library_speedup", "library_iteration_speedup",
             "library", "per_behaviour", "wall_s")
     print(json.dumps({k: report[k] for k in keys}, indent=2))
 

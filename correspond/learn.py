@@ -26,7 +26,7 @@ from correspond.distance import DistanceNet
 from correspond.execute import execute_policy
 from correspond.features import FeatureSet, feature_set
 from correspond.internal_model import InternalModel
-from correspond.search import SearchResult, astar
+from correspond.search import Proposals, SearchResult, astar
 from observe.model import DemonstrationModel
 from world.errors import ImitateError
 from world.spec import SceneSpec
@@ -34,16 +34,19 @@ from world.spec import SceneSpec
 
 @dataclass(frozen=True)
 class Demonstration:
-    """One demonstration to learn from: its scene, the robot's model of it, what was seen."""
+    """One demonstration to learn from: its scene, the robot's model of it, what was seen, and
+    optionally the actions a behaviour library proposes at each search node."""
 
     spec: SceneSpec
     model: InternalModel
     observed: DemonstrationModel
     features: FeatureSet = field(repr=False)
+    proposals: Proposals | None = field(default=None, repr=False)
 
     @classmethod
-    def build(cls, spec: SceneSpec, model: InternalModel, observed: DemonstrationModel):
-        return cls(spec, model, observed, feature_set(spec, model, observed))
+    def build(cls, spec: SceneSpec, model: InternalModel, observed: DemonstrationModel,
+              proposals: Proposals | None = None):
+        return cls(spec, model, observed, feature_set(spec, model, observed), proposals)
 
 
 @dataclass(frozen=True)
@@ -94,7 +97,7 @@ class Learner:
         if noisy:
             sigma = self.config.exploration_sigma * float(cost.std() + 1e-6)
             cost = np.maximum(cost + self.rng.normal(0.0, sigma, size=cost.shape), 0.0)
-        return astar(d.model.successors, cost, d.model.start)
+        return astar(d.model.successors, cost, d.model.start, proposals=d.proposals)
 
     def step(self, iteration: int) -> IterationRecord:
         current = tuple(self.search(k, noisy=False) for k in range(len(self.demos)))

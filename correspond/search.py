@@ -5,17 +5,24 @@ From node (s, j) the successors are (s', j) and (s', j + 1) for every action's s
 it advances. A node costs D(s, j); a path costs the sum over its nodes, start included. The goal
 is any node at the last observed index. h = 0 unless a heuristic is given; `layer_min_heuristic`
 is an admissible, consistent one built from the same cost matrix.
+
+`proposals` lets a behaviour library (`behaviours.library`) order the expansions: a move by an
+action proposed at (s, j) costs (1 - guidance) D instead of D, so paths that follow known
+behaviours are settled first and the search stops sooner when they lead to the goal, while every
+other path stays open (the result is optimal for the discounted costs). Without proposals, or
+where they return None or nothing, costs are D.
 """
 
 from __future__ import annotations
 
 import heapq
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 Heuristic = Callable[[int, int], float]
+Proposals = Callable[[int, int], Sequence[int] | None]  # (s, j) -> proposed actions
 STAY = -1
 
 
@@ -31,7 +38,7 @@ class SearchResult:
 
     path: tuple[tuple[int, int], ...]
     actions: tuple[int, ...]
-    cost: float
+    cost: float  # the path's cost, proposed moves discounted
     nodes_expanded: int
     tree: tuple[tuple[tuple[int, int], tuple[int, int]], ...]
 
@@ -58,11 +65,14 @@ def astar(
     cost: np.ndarray,
     start: int,
     heuristic: Heuristic | None = None,
+    proposals: Proposals | None = None,
+    guidance: float = 0.9,
 ) -> SearchResult:
     """Search from (start, 0) to any (s, J - 1).
 
     successors: (S, A) int array, successors[s, a] = s' or -1 where action a does not apply.
     cost: (S, J) array of D(s, j) >= 0.
+    guidance: in [0, 1), how much cheaper a proposed move is.
     """
     n_states, n_obs = cost.shape
     if successors.shape[0] != n_states:
@@ -76,7 +86,11 @@ def astar(
         raise ValueError("cost has no observed states; the demonstration must have at least one")
     if not np.isfinite(cost).all() or (cost < 0).any():
         raise ValueError("cost must be finite and >= 0 (D is a distance)")
+    if not 0.0 <= guidance < 1.0:
+        raise ValueError(f"guidance={guidance} is outside [0, 1); 0.9 makes a proposed move "
+                         "cost a tenth of D")
     h = heuristic or (lambda s, j: 0.0)
+    keep = 1.0 - guidance
     # Nodes are ints s * J + j; each state's distinct successors once (many actions coincide).
     edges: list[list[tuple[int, int]]] = []
     for row in successors.tolist():
@@ -112,19 +126,26 @@ def astar(
         if j == last:
             goal = node
             break
-        candidates = [(a, t * n_obs + j) for a, t in edges[s]]
-        candidates += [(a, t * n_obs + j + 1) for a, t in edges[s]]
-        candidates.append((STAY, node + 1))
-        for a, child in candidates:
+        moves = edges[s]
+        proposed: dict[int, int] = {}
+        if proposals is not None:
+            for a in proposals(s, j) or ():
+                if successors[s, a] >= 0:
+                    proposed.setdefault(int(successors[s, a]), a)
+            moves = [(proposed.get(t, a), t) for a, t in moves]
+        candidates = [(a, t, t * n_obs + j) for a, t in moves]
+        candidates += [(a, t, t * n_obs + j + 1) for a, t in moves]
+        candidates.append((STAY, -1, node + 1))
+        for a, t, child in candidates:
             if settled[child]:
                 continue
-            g2 = g + d[child]
+            g2 = g + (d[child] * keep if t in proposed else d[child])
             if g2 < best[child]:
                 best[child] = g2
                 parent[child] = node
                 via[child] = a
-                t, k = divmod(child, n_obs)
-                push(heap, (g2 + h(t, k), g2, child))
+                u, k = divmod(child, n_obs)
+                push(heap, (g2 + h(u, k), g2, child))
     if goal < 0:
         raise ValueError("no path reaches the last observed state")
     chain, actions = [goal], []

@@ -35,6 +35,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--objects", type=int_in(1, 3), default=2, metavar="N")
     p.add_argument("--unseen", type=int_in(0, 100), default=10, metavar="K",
                    help="unseen layouts the generic policies are tested on (default 10)")
+    p.add_argument("--new", type=int_in(1, 20), default=5, metavar="K",
+                   help="new layouts the library's speedup is measured on (default 5)")
     p.add_argument("--episodes", type=int_in(1, 1_000_000), default=10000, metavar="E",
                    help="SARSA episodes per behaviour instance (default 10000)")
     p.add_argument("--library", type=Path, required=True, metavar="DIR",
@@ -50,6 +52,8 @@ def fraction(flags: list[bool]) -> float | None:
 
 
 def report_of(outcome: BehaviourOutcome, wall_s: float) -> dict[str, Any]:
+    from behaviours.run import speedup_ratios
+
     per_label: dict[str, dict[str, int]] = {}
     rows = []
     for k, lb in enumerate(outcome.learned):
@@ -69,8 +73,9 @@ def report_of(outcome: BehaviourOutcome, wall_s: float) -> dict[str, Any]:
             "stop_state": model.states[att.rollout.states[-1]].tolist(),
             "optimal": att.optimal, "reached": att.reached,
         })
-    sp = outcome.speedup
+    nodes_ratio, iterations_ratio = speedup_ratios(outcome.speedups)
     generic_instances = [a.reached for g in outcome.generic for a in g.attempts]
+    moving = [lb.attempt.reached for lb in outcome.learned if lb.instance.start != lb.instance.end]
     return {
         "task": outcome.task,
         "seed": outcome.seed,
@@ -78,17 +83,26 @@ def report_of(outcome: BehaviourOutcome, wall_s: float) -> dict[str, Any]:
         "behaviour_instances": len(outcome.learned),
         "behaviour_success": fraction([lb.attempt.reached for lb in outcome.learned]),
         "behaviour_optimal": fraction([lb.attempt.optimal for lb in outcome.learned]),
+        "moving_instances": len(moving),
+        "moving_success": fraction(moving),
         "generic_unseen_success": fraction([g.success for g in outcome.generic]),
         "generic_unseen_instance_success": fraction(generic_instances),
         "generic_unseen": [{"seed": g.seed, "instances": len(g.attempts),
                             "reached": sum(a.reached for a in g.attempts), "success": g.success}
                            for g in outcome.generic],
-        "library_speedup": sp.ratio,
+        "library_speedup": nodes_ratio,
+        "library_iteration_speedup": iterations_ratio,
         "library": {
-            "seed": sp.seed, "nodes_without": sp.nodes_without, "nodes_with": sp.nodes_with,
-            "iterations_without": sp.iterations_without, "iterations_with": sp.iterations_with,
-            "library_policy_reward": round(sp.library_reward, 6),
             "entries": [f"{e.label}/{e.shape}" for e in outcome.library.entries],
+            "new_layouts": [
+                {"seed": sp.seed, "nodes_without": sp.without.nodes,
+                 "nodes_with": sp.with_library.nodes,
+                 "iterations_without": sp.without.iterations,
+                 "iterations_with": sp.with_library.iterations,
+                 "solved_without": sp.without.solved, "solved_with": sp.with_library.solved,
+                 "guided_first_reward": round(sp.guided_reward, 6)}
+                for sp in outcome.speedups
+            ],
         },
         "per_behaviour": per_label,
         "behaviours": rows,
@@ -107,7 +121,8 @@ def run(args: argparse.Namespace) -> int:
     if args.library.exists() and not args.library.is_dir():
         raise ImitateError(f"--library {str(args.library)!r} is a file; give a directory")
     config = BehaviourConfig(n_objects=args.objects, n_locations=args.locations,
-                             n_unseen=args.unseen, sarsa=SarsaConfig(episodes=args.episodes),
+                             n_unseen=args.unseen, n_new=args.new,
+                             sarsa=SarsaConfig(episodes=args.episodes),
                              d_layouts=min(2, args.demos)).validate()
     console = Console(soft_wrap=True, stderr=True)
     start = time.perf_counter()

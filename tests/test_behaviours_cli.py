@@ -2,12 +2,14 @@
 
 import json
 import subprocess
+import sys
+from pathlib import Path
 
 from rerun.chunk import RrdReader
 
 from imitate.cli import main
 
-RERUN = "/work/venv/bin/rerun"
+RERUN = str(Path(sys.executable).with_name("rerun"))
 
 
 def test_bad_arguments_exit_2(tmp_path, capsys):
@@ -30,15 +32,19 @@ def test_library_that_is_a_file_exits_2(tmp_path, capsys):
 def test_tiny_run_writes_verified_recording_and_report(tmp_path):
     out, report = tmp_path / "b.rrd", tmp_path / "b.json"
     code = main(["behaviours", "--task", "clean", "--seed", "0", "--demos", "1",
-                 "--objects", "1", "--locations", "5", "--unseen", "1", "--episodes", "300",
+                 "--objects", "1", "--locations", "5", "--unseen", "1", "--new", "1",
+                 "--episodes", "300",
                  "--library", str(tmp_path / "lib"), "--cache", str(tmp_path / "cache"),
                  "--out", str(out), "--report", str(report)])
     assert code == 0
     subprocess.run([RERUN, "rrd", "verify", str(out)], check=True, capture_output=True)
     data = json.loads(report.read_text())
     for key in ("behaviour_success", "generic_unseen_success", "library_speedup",
-                "per_behaviour", "behaviours"):
+                "library_iteration_speedup", "per_behaviour", "behaviours"):
         assert key in data
+    (new,) = data["library"]["new_layouts"]
+    assert new["nodes_without"] > 0 and new["nodes_with"] > 0
+    assert data["library_speedup"] == new["nodes_without"] / new["nodes_with"]
     assert data["behaviour_instances"] == len(data["behaviours"]) > 0
     assert 0.0 <= data["behaviour_success"] <= 1.0
     assert (tmp_path / "lib" / "library.npz").is_file()

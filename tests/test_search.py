@@ -77,3 +77,27 @@ def test_bad_inputs_are_rejected():
         astar(successors, -cost, start=0)
     with pytest.raises(ValueError, match="same internal model"):
         astar(successors[:3], cost, start=0)
+
+
+def test_proposals_that_open_every_action_change_nothing():
+    successors, cost = random_model(np.random.default_rng(5), 40, 4, 7)
+    plain = astar(successors, cost, start=0)
+    guided = astar(successors, cost, start=0, proposals=lambda s, j: None)
+    assert guided.path == plain.path and guided.nodes_expanded == plain.nodes_expanded
+
+
+def test_proposed_moves_are_settled_first_and_cost_less():
+    rng = np.random.default_rng(11)
+    successors, cost = random_model(rng, 60, 6, 8)
+    successors[:, 0] = (np.arange(60) + 1) % 60  # action 0 always applies: a chain
+    plain = astar(successors, cost, start=0)
+    guided = astar(successors, cost, start=0, proposals=lambda s, j: [0])
+    assert guided.nodes_expanded < plain.nodes_expanded
+    assert guided.actions.count(0) > plain.actions.count(0)
+    discounted = sum(cost[s, j] * (0.1 if a == 0 else 1.0)
+                     for (s, j), a in zip(guided.path[1:], guided.actions, strict=True))
+    assert guided.cost == pytest.approx(cost[0, 0] + discounted)
+    nothing = astar(successors, cost, start=0, proposals=lambda s, j: [])
+    assert nothing.path == plain.path and nothing.cost == pytest.approx(plain.cost)
+    with pytest.raises(ValueError, match="guidance=1"):
+        astar(successors, cost, start=0, guidance=1.0)

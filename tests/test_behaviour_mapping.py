@@ -1,0 +1,97 @@
+"""Behaviour mapping details: one object's behaviour leaves the others alone, exploring starts,
+the library as the search's guide, and the speedup arithmetic."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from behaviours.library import (
+    N_CODES,
+    N_GENERIC_ACTIONS,
+    Library,
+    LibraryEntry,
+    library_proposals,
+    relative_encoding,
+)
+from behaviours.run import Imitation, Speedup, own_states, own_stop_reward, speedup_ratios
+from behaviours.sarsa import Instance, SarsaConfig, concrete_problem, sarsa
+from correspond.config import InternalModelConfig
+from correspond.features import match_items
+from correspond.internal_model import InternalModel
+from correspond.run import solvable_layouts
+from world.vocabulary import Behaviour
+
+
+def small_model(states: list[list[int]]) -> InternalModel:
+    n = len(states)
+    return InternalModel(
+        locations_x_m=np.linspace(0.2, 1.8, 5), cart_x_m=np.linspace(0.2, 1.8, 5),
+        bin_x_m=np.array([1.0]), object_names=("a", "b"), action_names=("move_0",),
+        states=np.array(states, dtype=np.int16), successors=np.zeros((n, 1), dtype=np.int32),
+        probabilities=np.ones((n, 1), dtype=np.float32), start=0, simulations=0)
+
+
+def test_moving_another_item_pays_less_than_any_own_state():
+    model = small_model([[0, 1, 2], [3, 1, 2], [0, 5, 2], [0, 1, 4], [2, 5, 5]])
+    assert own_states(model, 0, item=0).tolist() == [0, 1, 2]
+    assert own_states(model, 0, item=1).tolist() == [0, 1, 3]
+    cost = np.array([0.5, 0.4, 0.1, 0.0, 0.2])
+    reward = own_stop_reward(model, 0, 0, cost)
+    assert reward[:3].tolist() == [-0.5, -0.4, -0.1]
+    assert reward[3] < reward[:3].min() and reward[4] < reward[:3].min()
+
+
+def test_exploring_starts_train_where_the_demonstration_did_not_start():
+    chain = np.stack([np.maximum(np.arange(7) - 1, 0), np.minimum(np.arange(7) + 1, 6)], axis=1)
+    reward = -np.abs(np.arange(7) - 3.0)
+    config = SarsaConfig(episodes=200, max_steps=1)
+    fixed = sarsa(concrete_problem(Instance(chain, 0, reward)), config, np.random.default_rng(0))
+    spread = sarsa(concrete_problem(Instance(chain, 0, reward, np.array([5, 6]))), config,
+                   np.random.default_rng(0))
+    assert fixed.visits[6].sum() == 0 and fixed.visits[0].sum() > 0
+    assert spread.visits[6].sum() > 0 and spread.visits[0].sum() == 0
+
+
+@pytest.fixture(scope="module")
+def layout(tmp_path_factory):
+    cache = tmp_path_factory.mktemp("models")
+    layouts, _ = solvable_layouts("clean", 0, 1, 1, InternalModelConfig(n_locations=5), cache)
+    return layouts[0]
+
+
+def entry_for(label: str, shape: str, best: int, visited: bool = True) -> LibraryEntry:
+    """A policy whose greedy action is `best` in every code (STOP if best == N_GENERIC_ACTIONS)."""
+    q = np.zeros((N_CODES, N_GENERIC_ACTIONS + 1))
+    q[:, best] = 1.0
+    visits = np.full(q.shape, int(visited))
+    return LibraryEntry(label, shape, q, visits, 1, (0,))
+
+
+def test_library_proposes_its_policies_actions_where_it_knows_the_behaviour(layout):
+    spec, model, observed = layout.spec, layout.model, layout.observed
+    track = match_items(spec, observed)[0]
+    label = Behaviour(int(observed.behaviour[0, track])).name
+    shape = spec.objects[0].shape
+    _, actions = relative_encoding(spec, model, 0)
+    unknown = [j for j in range(observed.n_slices)
+               if Behaviour(int(observed.behaviour[j, track])).name != label]
+    push = library_proposals(Library((entry_for(label, shape, 5),)), spec, model, observed)
+    for s in range(model.n_states):
+        assert push(s, 0) == [int(actions[s, 5])]
+        assert all(push(s, j) is None for j in unknown), "an unknown behaviour opens all"
+    stop = library_proposals(Library((entry_for(label, shape, N_GENERIC_ACTIONS),)), spec,
+                             model, observed)
+    assert stop(model.start, 0) == []
+    unseen = library_proposals(Library((entry_for(label, shape, 5, visited=False),)), spec,
+                               model, observed)
+    assert unseen(model.start, 0) is None, "a code never met in training opens all"
+
+
+def test_speedup_sums_over_layouts_and_counts_unsolved_cost():
+    solved = Speedup(1, Imitation(900, 3, True), Imitation(100, 1, True), 0.0)
+    hard = Speedup(2, Imitation(3000, 30, False), Imitation(3200, 33, False), -1.0)
+    assert speedup_ratios((solved,)) == (9.0, 3.0)
+    nodes, iterations = speedup_ratios((solved, hard))
+    assert nodes == pytest.approx(3900 / 3300) and iterations == pytest.approx(33 / 34)
+    assert speedup_ratios(()) == (None, None)
