@@ -4,7 +4,8 @@ Paths: `behaviours/curves/<k>` (Scalars: each SARSA episode's return on the `epi
 one series per behaviour instance k), `behaviours/q/<k>` (Tensor: Q over internal states x
 actions, STOP last), `behaviours/policies/<k>` (TextDocument: instance, greedy rollout,
 outcome), `behaviours/rollouts/<k>/image` (the executed rollout's frames on `frame`),
-`behaviours/library` (TextDocument: the library's contents), `behaviours/summary`.
+`behaviours/library` (TextDocument: the library's contents), `behaviours/speedup` (TextDocument:
+the new layouts imitated without and with the library), `behaviours/summary`.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from behaviours.run import BehaviourOutcome, LearnedBehaviour
+from behaviours.run import BehaviourOutcome, Imitation, LearnedBehaviour
 from correspond.run import Layout
 from world.errors import ImitateError
 from world.record import recording_id
@@ -66,12 +67,30 @@ def log_learned(rec: rr.RecordingStream, layouts: Sequence[Layout], k: int,
     rec.reset_time()
 
 
+def _iterations(imitation: Imitation) -> str:
+    """Iterations until reward 0, or '>= n' when n iterations never earned it."""
+    return str(imitation.iterations) if imitation.solved else f">= {imitation.iterations}"
+
+
+def speedup_markdown(outcome: BehaviourOutcome) -> str:
+    """The library's speedup, one row per new layout: cost until reward 0 without and with it."""
+    lines = ["# Imitating new layouts, without and with the library", "",
+             "| seed | nodes without | nodes with | iterations without | iterations with |",
+             "| --- | --- | --- | --- | --- |"]
+    for sp in outcome.speedups:
+        lines.append(f"| {sp.seed} | {sp.without.nodes} | {sp.with_library.nodes} | "
+                     f"{_iterations(sp.without)} | {_iterations(sp.with_library)} |")
+    return "\n".join(lines)
+
+
 def log_outcome(rec: rr.RecordingStream, outcome: BehaviourOutcome, report: dict) -> None:
     rec.log("behaviours/summary",
             rr.TextDocument(json.dumps(report, indent=2, sort_keys=True)), static=True)
     rec.log("behaviours/library",
             rr.TextDocument(outcome.library.as_markdown(), media_type="text/markdown"),
             static=True)
+    rec.log("behaviours/speedup",
+            rr.TextDocument(speedup_markdown(outcome), media_type="text/markdown"), static=True)
     for k, lb in enumerate(outcome.learned):
         log_learned(rec, outcome.layouts, k, lb)
 
@@ -87,6 +106,7 @@ def behaviours_blueprint() -> rrb.Blueprint:
                 rrb.TensorView(name="Q (behaviour 0)", origin="/behaviours/q/0"),
                 rrb.TextDocumentView(name="policy 0", origin="/behaviours/policies/0"),
                 rrb.TextDocumentView(name="library", origin="/behaviours/library"),
+                rrb.TextDocumentView(name="library speedup", origin="/behaviours/speedup"),
             ),
         ),
         collapse_panels=True,

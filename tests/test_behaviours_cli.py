@@ -50,4 +50,4 @@ def test_tiny_run_writes_verified_recording_and_report(tmp_path):
     assert (tmp_path / "lib" / "library.npz").is_file()
     paths = {c.entity_path for c in RrdReader(out).store().stream()}
     assert {"/behaviours/rollouts/0/image", "/behaviours/curves/0", "/behaviours/q/0",
-            "/behaviours/library"} <= paths
+            "/behaviours/library", "/behaviours/speedup"} <= paths
