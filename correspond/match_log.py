@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import rerun as rr
+import rerun.blueprint as rrb
 import torch
 
 from correspond.config import InternalModelConfig, LearnConfig
@@ -170,6 +171,23 @@ def log_match(rec: rr.RecordingStream, match: Match) -> None:
     for record in match.history:
         log_iteration(rec, record, (model,))
     rec.reset_time()
+
+
+def match_layout() -> rrb.Container:
+    """The matching outputs side by side: the learning curve and the state mapping table, the
+    internal model and the search tree of the last iteration, the policy."""
+    return rrb.Horizontal(
+        rrb.Vertical(
+            rrb.TimeSeriesView(name="reward", origin="/correspond/reward"),
+            rrb.TextDocumentView(name="state mapping", origin=f"/{MAPPING_PATH}"),
+        ),
+        rrb.Vertical(
+            rrb.GraphView(name="internal model", origin=f"/{MODEL_PATH}"),
+            rrb.GraphView(name="search tree", origin="/correspond/search/0"),
+            rrb.TextDocumentView(name="policy", origin=f"/{POLICY_PATH}"),
+        ),
+        name="matching",
+    )
 
 
 def match_report(match: Match) -> dict:

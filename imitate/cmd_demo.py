@@ -130,7 +130,7 @@ def observe_episode(episode: Episode, out: Path,
     """Perceive the episode's frames, score them against its truth as a recording holds it,
     optionally match the observed demonstration (`match_with`), and write it all into one
     recording; returns the observe report keys and the match."""
-    from correspond.match_log import log_match
+    from correspond.match_log import log_match, match_layout
     from imitate.cmd_observe import observe_report
     from observe.io import recorded_truth
     from observe.log import log_observation, observe_blueprint
@@ -149,7 +149,8 @@ def observe_episode(episode: Episode, out: Path,
             rec.reset_time()
             log_match(rec, match)
 
-    blueprint = observe_blueprint(obs.tracks.track_ids, True)
+    more = () if match is None else (match_layout(),)
+    blueprint = observe_blueprint(obs.tracks.track_ids, True, *more)
     write_recording(out, recording_id_for(episode), f"{episode.spec.task} seed {episode.seed}",
                     blueprint, log)
     return observe_report(obs, scores), match

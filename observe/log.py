@@ -188,7 +188,16 @@ def log_observation(rec: rr.RecordingStream, obs: Observation, scores: Scores | 
                                              media_type="text/plain"), static=True)
 
 
-def observe_blueprint(track_ids: tuple[int, ...], with_truth: bool) -> rrb.Blueprint:
+def observe_blueprint(track_ids: tuple[int, ...], with_truth: bool,
+                      *more: rrb.Container) -> rrb.Blueprint:
+    """`observe_layout` alone, or as the first of tabs with `more` layouts beside it."""
+    layout = observe_layout(track_ids, with_truth)
+    if more:
+        layout = rrb.Tabs(layout, *more)
+    return rrb.Blueprint(layout, collapse_panels=True)
+
+
+def observe_layout(track_ids: tuple[int, ...], with_truth: bool) -> rrb.Container:
     """The frame with truth points, detections and tracks overlaid; x and y fluents of every
     track; perceived (and truth) behaviour logs; the demonstration table, scores, scene."""
 
@@ -204,18 +213,16 @@ def observe_blueprint(track_ids: tuple[int, ...], with_truth: bool) -> rrb.Bluep
         docs += [rrb.TextDocumentView(name="scores", origin=f"/{SCORES_PATH}"),
                  rrb.TensorView(name="DTW cost: perception vs truth",
                                 origin=f"/{DTW_PATH}/{DTW_NAME}/cost")]
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Vertical(
-                rrb.Spatial2DView(name="camera + truth + tracks", origin="/", contents=overlay),
-                rrb.Horizontal(
-                    rrb.TimeSeriesView(name="x (m)", origin="/", contents=fluents("x")),
-                    rrb.TimeSeriesView(name="y (m)", origin="/", contents=fluents("y")),
-                ),
-                row_shares=[3, 2],
+    return rrb.Horizontal(
+        rrb.Vertical(
+            rrb.Spatial2DView(name="camera + truth + tracks", origin="/", contents=overlay),
+            rrb.Horizontal(
+                rrb.TimeSeriesView(name="x (m)", origin="/", contents=fluents("x")),
+                rrb.TimeSeriesView(name="y (m)", origin="/", contents=fluents("y")),
             ),
-            rrb.Vertical(*logs, *docs),
-            column_shares=[3, 2],
+            row_shares=[3, 2],
         ),
-        collapse_panels=True,
+        rrb.Vertical(*logs, *docs),
+        column_shares=[3, 2],
+        name="perception",
     )
