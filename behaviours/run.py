@@ -10,8 +10,10 @@
 3. SARSA per instance; its greedy policy runs in the physics from the start state placed in
    pymunk, and succeeds if every item ends where the end state has it (in the same bin, or on
    the floor within half a location spacing of its place).
-4. Generic policies per (label, shape) trained over the demonstration layouts, tested on unseen
-   layouts; they form the library.
+4. Generic policies per (label, shape) trained over the demonstration layouts on the instances
+   that change the internal state (where the mapping says nothing changes there is nothing to
+   perform, and such instances would only teach STOP), tested on the same kind of instances in
+   unseen layouts; they form the library.
 5. Library speedup on new layouts: learning D from scratch on each one's demonstration, with
    the library guiding correspond's A* (the action each item's policy takes for the behaviour
    it shows at that slice costs a tenth of D) against without it.
@@ -100,6 +102,11 @@ class BehaviourInstance:
     start: int  # internal state
     end: int  # the best STOP state
     stop_reward: np.ndarray = field(repr=False)  # (S,) -D(s, start_slice + 1)
+
+    @property
+    def changes_state(self) -> bool:
+        """The mapping puts its end elsewhere than its start: there is something to perform."""
+        return self.start != self.end
 
 
 @dataclass(frozen=True)
@@ -387,13 +394,15 @@ def run_behaviours(
         rollout = greedy_rollout(problem, result, 0, config.sarsa.max_steps)
         learned.append(LearnedBehaviour(inst, result, executor.attempt(inst, rollout)))
     say("generic policies")
-    saved = save_library(train_library(layouts, instances, config, rng), library_dir)
+    performed = [i for i in instances if i.changes_state]
+    saved = save_library(train_library(layouts, performed, config, rng), library_dir)
     library = load_library(saved.parent)
     generic: tuple[GenericTest, ...] = ()
     if config.n_unseen:
         unseen, _ = solvable_layouts(task, seed + UNSEEN_SEED_OFFSET, config.n_unseen,
                                      config.n_objects, model_config, cache_dir)
-        generic = test_generic(unseen, instances_of(unseen), library, config)
+        generic = test_generic(unseen, [i for i in instances_of(unseen) if i.changes_state],
+                               library, config)
     say("library speedup")
     new, _ = solvable_layouts(task, seed + NEW_SEED_OFFSET, config.n_new, config.n_objects,
                               model_config, cache_dir)

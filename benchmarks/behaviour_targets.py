@@ -4,10 +4,12 @@
         [--new 10]
 
 Targets: behaviour_success >= 0.9 over the instances in the demonstrations; generic policies
-succeed on >= 80% of the unseen layouts; with the library, A* nodes expanded and learning
-iterations until reward 0 drop >= 2x on new seeds of clean (library_speedup,
-library_iteration_speedup). A new layout that learning never solves within its 30 iterations
-counts what it spent there, a lower bound on its cost; `library.new_layouts` has every layout.
+succeed on >= 80% of the unseen layouts (every instance there that changes the internal state:
+generic_unseen_layouts counts the layouts with at least one); with the library, A* nodes
+expanded and learning iterations until reward 0 drop >= 2x on new seeds of clean
+(library_speedup, library_iteration_speedup). A new layout that learning never solves within
+its 30 iterations counts what it spent there, a lower bound on its cost; `library.new_layouts`
+has every layout.
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ def main() -> None:
     report = report_of(outcome, time.perf_counter() - start)
     keys = ("demos", "behaviour_instances", "behaviour_success", "behaviour_optimal",
             "moving_instances", "moving_success", "generic_unseen_success",
-            "generic_unseen_instance_success", "generic_unseen_moving_success",
+            "generic_unseen_layouts", "generic_unseen_instance_success",
             "library_speedup", "library_iteration_speedup", "library", "per_behaviour", "wall_s")
     print(json.dumps({k: report[k] for k in keys}, indent=2))
 

@@ -75,9 +75,8 @@ def report_of(outcome: BehaviourOutcome, wall_s: float) -> dict[str, Any]:
         })
     nodes_ratio, iterations_ratio = speedup_ratios(outcome.speedups)
     generic_instances = [a.reached for g in outcome.generic for a in g.attempts]
-    generic_moving = [a.reached for g in outcome.generic
-                      for i, a in zip(g.instances, g.attempts, strict=True) if i.start != i.end]
-    moving = [lb.attempt.reached for lb in outcome.learned if lb.instance.start != lb.instance.end]
+    tested = [g.success for g in outcome.generic if g.attempts]
+    moving = [lb.attempt.reached for lb in outcome.learned if lb.instance.changes_state]
     return {
         "task": outcome.task,
         "seed": outcome.seed,
@@ -87,9 +86,9 @@ def report_of(outcome: BehaviourOutcome, wall_s: float) -> dict[str, Any]:
         "behaviour_optimal": fraction([lb.attempt.optimal for lb in outcome.learned]),
         "moving_instances": len(moving),
         "moving_success": fraction(moving),
-        "generic_unseen_success": fraction([g.success for g in outcome.generic]),
+        "generic_unseen_success": fraction(tested),
+        "generic_unseen_layouts": len(tested),
         "generic_unseen_instance_success": fraction(generic_instances),
-        "generic_unseen_moving_success": fraction(generic_moving),
         "generic_unseen": [{"seed": g.seed, "instances": len(g.attempts),
                             "reached": sum(a.reached for a in g.attempts), "success": g.success}
                            for g in outcome.generic],

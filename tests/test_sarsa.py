@@ -56,3 +56,19 @@ def test_bad_config_is_rejected():
         SarsaConfig(alpha=0.0).validate()
     with pytest.raises(ImitateError, match="epsilon"):
         SarsaConfig(epsilon=0.1, epsilon_final=0.5).validate()
+
+
+def test_expected_sarsa_finds_the_one_action_worth_taking_among_many_bad_ones():
+    """From state 0, action 0 reaches a slightly better stop (state 1); the 13 others fall into
+    a sink (state 2) that pays far less, and exploration keeps falling in."""
+    successors = np.full((3, 14), 2)
+    successors[0, 0] = 1
+    successors[1] = 1
+    stop_reward = np.array([-0.80, -0.70, -1.90])
+    problem = concrete_problem(Instance(successors, 0, stop_reward))
+    config = SarsaConfig(episodes=3000)
+    expected = sarsa(problem, config, np.random.default_rng(3))
+    rollout = greedy_rollout(problem, expected, 0, config.max_steps)
+    assert rollout.states == (0, 1) and rollout.stop_reward == -0.70
+    sampled = sarsa(problem, SarsaConfig(episodes=3000, expected=False), np.random.default_rng(3))
+    assert not np.array_equal(sampled.q, expected.q)
