@@ -336,10 +336,10 @@ def test_generic(layouts: list[Layout], instances: list[BehaviourInstance], libr
     return tuple(tests)
 
 
-def imitate(demo: Demonstration, config: BehaviourConfig, seed: int,
-            iterations: int) -> tuple[Imitation, float]:
-    """Learn D (seeded) on one demonstration until exploitation earns 0: (the cost of getting
-    there, the reward of the first exploitation policy)."""
+def learn_until_solved(demo: Demonstration, seed: int,
+                       iterations: int) -> tuple[Imitation, float]:
+    """Learn D (seeded) on one demonstration until exploitation earns 0, for at most
+    `iterations`: (the cost of getting there, the reward of the first exploitation policy)."""
     _, history = learn([demo], LearnConfig(iterations=iterations, stop_after_solved=1),
                        np.random.default_rng(seed), torch.Generator().manual_seed(seed))
     solved = history[-1].current_reward == 0.0
@@ -353,10 +353,10 @@ def measure_speedup(layout: Layout, library: Library, config: BehaviourConfig) -
     the guided learning has not earned 0 within `guided_iterations`, the library is set aside:
     learning starts again from scratch without it, and its cost is added."""
     plain = layout.as_demonstration()
-    without, _ = imitate(plain, config, layout.seed, config.d_iterations)
+    without, _ = learn_until_solved(plain, layout.seed, config.d_iterations)
     guided = replace(plain, proposals=library_proposals(library, layout.spec, layout.model,
                                                         layout.observed))
-    with_library, reward = imitate(guided, config, layout.seed, config.guided_iterations)
+    with_library, reward = learn_until_solved(guided, layout.seed, config.guided_iterations)
     if not with_library.solved:
         with_library = Imitation(with_library.nodes + without.nodes,
                                  with_library.iterations + without.iterations, without.solved)

@@ -14,6 +14,7 @@ from rich.markup import escape
 from correspond.config import default_cache_dir
 from imitate.args import add_model_arguments, int_in, output_path
 from imitate.files import write_json_atomic
+from imitate.summary import print_rows
 from world.errors import ImitateError
 from world.spec import TASKS
 
@@ -136,10 +137,8 @@ def run(args: argparse.Namespace) -> int:
                     f"behaviours {args.task} seed {args.seed}", behaviours_blueprint(),
                     lambda rec: log_outcome(rec, outcome, report))
     write_json_atomic(args.report, report)
-    out = Console(soft_wrap=True)
-    out.print("[bold]imitate behaviours[/]")
-    for key in ("behaviour_instances", "behaviour_success", "generic_unseen_success",
-                "library_speedup"):
-        out.print(f"  [bold]{key + ':':<26}[/]{report[key]}")
-    out.print(f"  [bold]{'recording:':<26}[/]{escape(str(args.out))}")
+    keys = ("behaviour_instances", "behaviour_success", "generic_unseen_success",
+            "library_speedup")
+    print_rows("imitate behaviours", [(key, str(report[key])) for key in keys]
+                  + [("recording", escape(str(args.out)))], 26)
     return 0

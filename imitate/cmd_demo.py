@@ -14,6 +14,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from imitate.args import add_model_arguments, float_in, input_file, int_in, output_path
 from imitate.files import write_json_atomic
+from imitate.summary import print_rows
 from world.demonstrator import run_demonstration
 from world.episode import Episode
 from world.errors import ImitateError
@@ -233,7 +234,4 @@ def print_summary(report: dict[str, Any], report_path: Path | None) -> None:
                                           "internal states"))
     if report_path is not None:
         rows.append(("report", escape(str(report_path))))
-    console = Console(soft_wrap=True)
-    console.print("[bold]imitate demo[/]")
-    for key, value in rows:
-        console.print(f"  [bold]{key + ':':<18}[/]{value}")
+    print_rows("imitate demo", rows, 18)

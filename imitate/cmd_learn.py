@@ -6,13 +6,13 @@ import argparse
 import time
 from typing import TYPE_CHECKING, Any
 
-from rich.console import Console
 from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from correspond.config import UPDATES, InternalModelConfig, LearnConfig, default_cache_dir
 from imitate.args import add_model_arguments, int_in, output_path
 from imitate.files import write_json_atomic
+from imitate.summary import print_rows
 from world.errors import ImitateError
 from world.record import write_recording
 from world.spec import TASKS
@@ -122,8 +122,6 @@ def run(args: argparse.Namespace) -> int:
         )
     report = report_of(outcome, args, time.perf_counter() - start)
     write_json_atomic(args.report, report)
-    console = Console(soft_wrap=True)
-    console.print("[bold]imitate learn[/]")
     rows = [
         ("layouts", f"{len(outcome.layouts)} (unsolvable, skipped: "
                     f"{report['skipped_unsolvable_seeds']})"),
@@ -135,6 +133,5 @@ def run(args: argparse.Namespace) -> int:
     ]
     if outcome.transfer:
         rows.insert(3, ("transfer solved", f"{report['transfer']['solved_fraction']:.0%}"))
-    for key, value in rows:
-        console.print(f"  [bold]{key + ':':<20}[/]{value}")
+    print_rows("imitate learn", rows, 20)
     return 0 if report["success"] else 1

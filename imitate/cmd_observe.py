@@ -15,6 +15,7 @@ from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
 
 from imitate.args import output_path
 from imitate.files import write_json_atomic
+from imitate.summary import print_rows
 from world.errors import ImitateError
 from world.record import write_recording
 
@@ -141,7 +142,4 @@ def print_summary(report: dict[str, Any], report_path: Path | None) -> None:
              ("view it with", escape(f"rerun {report['out']}"))]
     if report_path is not None:
         rows.append(("report", escape(str(report_path))))
-    console = Console(soft_wrap=True)
-    console.print("[bold]imitate observe[/]")
-    for key, value in rows:
-        console.print(f"  [bold]{key + ':':<18}[/]{value}")
+    print_rows("imitate observe", rows, 18)

@@ -9,12 +9,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import rerun as rr
+from bad_recordings import write_without_images
 from rerun.chunk import RrdReader
 
 from imitate.cli import main
 from observe.io import read_recording
-from world.record import default_blueprint, write_recording
 
 TASK, SEED, OBJECTS = "clean", 3, 2
 RERUN = str(Path(sys.executable).with_name("rerun"))
@@ -99,17 +98,12 @@ def test_same_input_gives_an_equal_recording(observed, tmp_path: Path):
     assert differs.returncode != 0
 
 
-def _no_images(path: Path) -> None:
-    write_recording(path, "no-images", "no images", default_blueprint(()),
-                    lambda rec: rec.log("world/scene", rr.TextDocument("{}"), static=True))
-
-
 @pytest.mark.parametrize(
     ("make", "problem"),
     [
         (None, "does not exist"),
         (lambda p: p.write_text("a text file, renamed\n"), "not a readable Rerun .rrd file"),
-        (_no_images, "no camera/image frames"),
+        (write_without_images, "no camera/image frames"),
     ],
 )
 def test_bad_input_exits_2_with_one_line_and_no_output(make, problem, tmp_path: Path,

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import rerun as rr
+from bad_recordings import write_without_images
 
 from imitate.cli import main
 from observe.io import read_recording, recorded_truth
@@ -92,18 +92,13 @@ def test_recording_without_scene_takes_camera_from_the_image(tmp_path: Path):
     assert rec.frame_period_s == pytest.approx(0.05, abs=1e-9)
 
 
-def _no_images(path: Path) -> None:
-    write_recording(path, "no-images", "no images", default_blueprint(()),
-                    lambda rec: rec.log("world/scene", rr.TextDocument("{}"), static=True))
-
-
 @pytest.mark.parametrize(
     ("make", "problem"),
     [
         (None, "does not exist"),
         (lambda p: p.write_text("not a recording\n"), "not a readable Rerun .rrd file"),
         (lambda p: p.write_bytes(b""), "not a readable Rerun .rrd file"),
-        (_no_images, "no camera/image frames"),
+        (write_without_images, "no camera/image frames"),
     ],
 )
 def test_unreadable_recordings_raise_one_line(make, problem, tmp_path: Path):
