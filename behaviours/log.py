@@ -2,10 +2,11 @@
 
 Paths: `behaviours/curves/<k>` (Scalars: each SARSA episode's return on the `episode` timeline,
 one series per behaviour instance k), `behaviours/q/<k>` (Tensor: Q over internal states x
-actions, STOP last), `behaviours/policies/<k>` (TextDocument: instance, greedy rollout,
-outcome), `behaviours/rollouts/<k>/image` (the executed rollout's frames on `frame`),
-`behaviours/library` (TextDocument: the library's contents), `behaviours/speedup` (TextDocument:
-the new layouts imitated without and with the library), `behaviours/summary`.
+actions, STOP last), `behaviours/policies/<k>` (TextDocument: instance, greedy rollout in the
+model and in the physics, outcome), `behaviours/rollouts/<k>/image` (the executed rollout's
+frames on `frame`), `behaviours/library` (TextDocument: the library's contents),
+`behaviours/speedup` (TextDocument: the new layouts imitated without and with the library),
+`behaviours/summary`.
 """
 
 from __future__ import annotations
@@ -31,14 +32,16 @@ def policy_markdown(layouts: Sequence[Layout], k: int, lb: LearnedBehaviour) -> 
     model = layouts[inst.layout].model
     names = [model.action_names[a] for a in att.rollout.actions] + ["STOP"]
     states = [model.states[s].tolist() for s in att.rollout.states]
+    ran = [model.action_names[a] for a in att.run.actions]
+    read_back = [model.states[s].tolist() for s in att.run.states]
     return "\n".join([
         f"# behaviour {k}: {inst.label} of item {inst.item} ({inst.shape})",
         f"- layout seed {layouts[inst.layout].seed}, slices {inst.start_slice} -> "
         f"{inst.start_slice + 1}",
         f"- start state {model.states[inst.start].tolist()}, end state "
         f"{model.states[inst.end].tolist()}",
-        f"- rollout states {states}",
-        f"- actions {names}",
+        f"- in the model: states {states}, actions {names}",
+        f"- in the physics (closed loop): states read back {read_back}, actions {ran}",
         f"- stopped in the best state: {att.optimal}; reached the end state in the physics: "
         f"{att.reached}",
     ])

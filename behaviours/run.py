@@ -8,15 +8,18 @@
    The end internal state is the best STOP state: max over s within `max_steps` of the start
    of that reward - step_cost * steps.
 3. SARSA per instance; its greedy policy runs in the physics from the start state placed in
-   pymunk, and succeeds if every item ends where the end state has it (in the same bin, or on
-   the floor within half a location spacing of its place).
+   pymunk, closed loop (after every action the internal state is read back from the physics,
+   snapped as the internal model snaps, and the policy acts from there), and succeeds if the
+   settled world's items read as the end state's. The cart is left out: a behaviour is the
+   object's, the cart only its means.
 4. Generic policies per (label, shape) trained over the demonstration layouts on the instances
    that change the internal state (where the mapping says nothing changes there is nothing to
    perform, and such instances would only teach STOP), tested on the same kind of instances in
    unseen layouts; they form the library.
 5. Library speedup on new layouts: learning D from scratch on each one's demonstration, with
-   the library guiding correspond's A* (the action each item's policy takes for the behaviour
-   it shows at that slice costs a tenth of D) against without it.
+   the library guiding correspond's A* in the first `guided_iterations` (the action each
+   item's policy takes for the behaviour it shows at that slice costs a tenth of D) against
+   without it.
 """
 
 from __future__ import annotations
@@ -41,15 +44,17 @@ from behaviours.library import (
 )
 from behaviours.sarsa import (
     Instance,
+    Problem,
     Rollout,
     SarsaConfig,
     SarsaResult,
     concrete_problem,
+    greedy_policy,
     greedy_rollout,
     sarsa,
 )
 from correspond.config import InternalModelConfig, LearnConfig
-from correspond.execute import execute_policy
+from correspond.execute import ClosedLoopRun, execute_closed_loop
 from correspond.features import match_items
 from correspond.internal_model import InternalModel, Simulator
 from correspond.learn import Demonstration, Learner, learn
@@ -67,7 +72,7 @@ NEW_SEED_OFFSET = 300_000
 class BehaviourConfig:
     n_objects: int = 2
     n_locations: int = 10
-    d_layouts: int = 2  # layouts D is learned on (the first ones)
+    d_layouts: int = 5  # layouts D is learned on (the first ones)
     d_iterations: int = 30
     n_unseen: int = 10
     n_new: int = 5  # new layouts the library's speedup is measured on
@@ -102,6 +107,7 @@ class BehaviourInstance:
     start: int  # internal state
     end: int  # the best STOP state
     stop_reward: np.ndarray = field(repr=False)  # (S,) -D(s, start_slice + 1)
+    moves_items: bool  # the end state has an item elsewhere than the start state does
 
     @property
     def changes_state(self) -> bool:
@@ -111,12 +117,17 @@ class BehaviourInstance:
 
 @dataclass(frozen=True)
 class Attempt:
-    """A policy for one instance executed in the physics."""
+    """A policy for one instance executed in the physics, closed loop: after every action the
+    internal state is read back from the physics and the policy acts from there."""
 
-    rollout: Rollout
-    episode: Episode = field(repr=False)
-    reached: bool
-    optimal: bool  # the policy stopped in the best STOP state
+    rollout: Rollout  # the same policy followed in the internal model
+    run: ClosedLoopRun
+    reached: bool  # the settled world's items read as the end state's (the cart is the means)
+    optimal: bool  # in the model, the policy stopped in the best STOP state
+
+    @property
+    def episode(self) -> Episode:
+        return self.run.episode
 
 
 def mapped_states(model: InternalModel, cost: np.ndarray) -> np.ndarray:
@@ -174,52 +185,34 @@ def behaviour_instances(k: int, layout: Layout, cost: np.ndarray,
                 continue
             start = int(mapping[j])
             stop_reward = own_stop_reward(model, start, item, cost[:, j + 1])
+            end = best_stop(model.successors, start, stop_reward, config)
             out.append(BehaviourInstance(
                 layout=k, item=item, shape=layout.spec.objects[item].shape,
-                label=Behaviour(code).name, start_slice=j, start=start,
-                end=best_stop(model.successors, start, stop_reward, config),
+                label=Behaviour(code).name, start_slice=j, start=start, end=end,
                 stop_reward=stop_reward,
+                moves_items=bool((model.states[end, 1:] != model.states[start, 1:]).any()),
             ))
     return out
 
 
-def items_match(model: InternalModel, state: int, xy_m: np.ndarray, bins: np.ndarray) -> bool:
-    """Every item where the internal state has it: same bin, or on the floor within half a
-    location spacing of its place."""
-    n = model.n_locations
-    half = 0.5 * float(model.locations_x_m[1] - model.locations_x_m[0])
-    for i, place in enumerate(model.states[state, 1:].tolist()):
-        if place >= n:
-            if int(bins[i]) != place - n:
-                return False
-        elif int(bins[i]) >= 0 or abs(float(xy_m[i, 0]) - model.locations_x_m[place]) > half:
-            return False
-    return True
-
-
 class Executor:
-    """Runs action sequences in the physics from a placed internal state; physics is
-    deterministic, so each (layout, start, actions) runs once."""
+    """Runs a policy for a behaviour instance in the physics, closed loop, from the instance's
+    start state placed in pymunk."""
 
     def __init__(self, layouts: list[Layout]):
         self.layouts = layouts
-        self._done: dict[tuple[int, int, tuple[int, ...]], Episode] = {}
 
-    def run(self, k: int, start: int, actions: tuple[int, ...]) -> Episode:
-        key = (k, start, actions)
-        if key not in self._done:
-            layout = self.layouts[k]
-            model = layout.model
-            placed = Simulator(layout.spec, model.locations_x_m).scene_at(
-                tuple(model.states[start].tolist()), np.zeros(model.states.shape[1]))
-            self._done[key] = execute_policy(placed, model, actions, layout.seed)[0]
-        return self._done[key]
-
-    def attempt(self, inst: BehaviourInstance, rollout: Rollout) -> Attempt:
-        episode = self.run(inst.layout, inst.start, rollout.actions)
-        model = self.layouts[inst.layout].model
-        reached = items_match(model, inst.end, episode.truth.xy_m[-1], episode.truth.bin_index[-1])
-        return Attempt(rollout, episode, reached, rollout.states[-1] == inst.end)
+    def attempt(self, inst: BehaviourInstance, problem: Problem, result: SarsaResult,
+                max_steps: int) -> Attempt:
+        layout = self.layouts[inst.layout]
+        model = layout.model
+        placed = Simulator(layout.spec, model.locations_x_m).scene_at(
+            tuple(model.states[inst.start].tolist()), np.zeros(model.states.shape[1]))
+        run = execute_closed_loop(placed, model, inst.start, greedy_policy(problem, result),
+                                  max_steps, layout.seed)
+        rollout = greedy_rollout(problem, result, 0, max_steps)
+        return Attempt(rollout, run, run.final[1:] == tuple(model.states[inst.end, 1:].tolist()),
+                       rollout.states[-1] == inst.end)
 
 
 @dataclass(frozen=True)
@@ -329,19 +322,20 @@ def test_generic(layouts: list[Layout], instances: list[BehaviourInstance], libr
         attempts = []
         for inst, g in zip(mine, generic_instances(layouts, mine), strict=True):
             entry = library.get(inst.label, inst.shape)
-            rollout = greedy_rollout(generic_problem([g]), entry.as_result(), 0,
-                                     config.sarsa.max_steps)
-            attempts.append(executor.attempt(inst, rollout))
+            attempts.append(executor.attempt(inst, generic_problem([g]), entry.as_result(),
+                                             config.sarsa.max_steps))
         tests.append(GenericTest(layout.seed, tuple(mine), tuple(attempts)))
     return tuple(tests)
 
 
-def learn_until_solved(demo: Demonstration, seed: int,
-                       iterations: int) -> tuple[Imitation, float]:
+def learn_until_solved(demo: Demonstration, seed: int, iterations: int,
+                       guided_iterations: int | None = None) -> tuple[Imitation, float]:
     """Learn D (seeded) on one demonstration until exploitation earns 0, for at most
-    `iterations`: (the cost of getting there, the reward of the first exploitation policy)."""
+    `iterations`, its proposals leading the first `guided_iterations`: (the cost of getting
+    there, the reward of the first exploitation policy)."""
     _, history = learn([demo], LearnConfig(iterations=iterations, stop_after_solved=1),
-                       np.random.default_rng(seed), torch.Generator().manual_seed(seed))
+                       np.random.default_rng(seed), torch.Generator().manual_seed(seed),
+                       guided_iterations=guided_iterations)
     solved = history[-1].current_reward == 0.0
     return (Imitation(sum(r.nodes_expanded for r in history), len(history), solved),
             history[0].current_reward)
@@ -349,17 +343,15 @@ def learn_until_solved(demo: Demonstration, seed: int,
 
 def measure_speedup(layout: Layout, library: Library, config: BehaviourConfig) -> Speedup:
     """Nodes expanded and iterations until the executed policy earns reward 0 on a new layout:
-    learning D from scratch, against the same learning with the library guiding the search. If
-    the guided learning has not earned 0 within `guided_iterations`, the library is set aside:
-    learning starts again from scratch without it, and its cost is added."""
+    learning D from scratch, against the same learning with the library guiding the search for
+    the first `guided_iterations`; if it has not earned 0 by then, the library is set aside
+    and learning goes on with the same D, within the same `d_iterations`."""
     plain = layout.as_demonstration()
     without, _ = learn_until_solved(plain, layout.seed, config.d_iterations)
     guided = replace(plain, proposals=library_proposals(library, layout.spec, layout.model,
                                                         layout.observed))
-    with_library, reward = learn_until_solved(guided, layout.seed, config.guided_iterations)
-    if not with_library.solved:
-        with_library = Imitation(with_library.nodes + without.nodes,
-                                 with_library.iterations + without.iterations, without.solved)
+    with_library, reward = learn_until_solved(guided, layout.seed, config.d_iterations,
+                                              config.guided_iterations)
     return Speedup(layout.seed, without, with_library, reward)
 
 
@@ -391,8 +383,8 @@ def run_behaviours(
         problem = concrete_problem(
             Instance(layouts[inst.layout].model.successors, inst.start, inst.stop_reward))
         result = sarsa(problem, config.sarsa, rng)
-        rollout = greedy_rollout(problem, result, 0, config.sarsa.max_steps)
-        learned.append(LearnedBehaviour(inst, result, executor.attempt(inst, rollout)))
+        learned.append(LearnedBehaviour(
+            inst, result, executor.attempt(inst, problem, result, config.sarsa.max_steps)))
     say("generic policies")
     performed = [i for i in instances if i.changes_state]
     saved = save_library(train_library(layouts, performed, config, rng), library_dir)

@@ -175,20 +175,33 @@ def greedy_action(q_row: np.ndarray, visits_row: np.ndarray) -> int:
     return int(np.argmax(np.where(visits_row > 0, q_row, -np.inf)))
 
 
+def greedy_policy(problem: Problem, result: SarsaResult,
+                  instance: int = 0) -> Callable[[int], int | None]:
+    """The greedy policy in the instance's own terms: internal state -> its action, or None for
+    STOP."""
+
+    def policy(s: int) -> int | None:
+        x = problem.encode(instance, s)
+        a = greedy_action(result.q[x], result.visits[x])
+        return None if a == problem.stop else problem.to_action(instance, s, a)
+
+    return policy
+
+
 def greedy_rollout(
     problem: Problem, result: SarsaResult, instance: int, max_steps: int,
     start: int | None = None,
 ) -> Rollout:
-    """Follow the greedy policy from the instance's start until STOP or max_steps."""
+    """Follow the greedy policy in the model from the instance's start until STOP or
+    max_steps."""
     inst = problem.instances[instance]
+    policy = greedy_policy(problem, result, instance)
     s = inst.start if start is None else start
     states, actions = [s], []
     for _ in range(max_steps):
-        x = problem.encode(instance, s)
-        a = greedy_action(result.q[x], result.visits[x])
-        if a == problem.stop:
+        action = policy(s)
+        if action is None:
             break
-        action = problem.to_action(instance, s, a)
         nxt = int(inst.successors[s, action])
         if nxt in states:
             break

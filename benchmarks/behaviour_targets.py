@@ -1,6 +1,6 @@
 """Measure issue 5's behaviour targets; prints the report's headline figures as JSON.
 
-    python benchmarks/behaviour_targets.py [--demos 20] [--unseen 10] [--seed 0] [--d-layouts 2]
+    python benchmarks/behaviour_targets.py [--demos 20] [--unseen 10] [--seed 0] [--d-layouts 5]
         [--new 10]
 
 Targets: behaviour_success >= 0.9 over the instances in the demonstrations; generic policies
@@ -30,7 +30,7 @@ def main() -> None:
     p.add_argument("--demos", type=int, default=20)
     p.add_argument("--unseen", type=int, default=10)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--d-layouts", type=int, default=2, help="layouts D is learned on")
+    p.add_argument("--d-layouts", type=int, default=5, help="layouts D is learned on")
     p.add_argument("--new", type=int, default=10, help="new layouts for the library speedup")
     a = p.parse_args()
     start = time.perf_counter()
@@ -41,8 +41,9 @@ def main() -> None:
                                  Path(library))
     report = report_of(outcome, time.perf_counter() - start)
     keys = ("demos", "behaviour_instances", "behaviour_success", "behaviour_optimal",
-            "moving_instances", "moving_success", "generic_unseen_success",
-            "generic_unseen_layouts", "generic_unseen_instance_success",
+            "changing_instances", "changing_success", "moving_instances", "moving_success",
+            "generic_unseen_success", "generic_unseen_layouts", "generic_unseen_instance_success",
+            "generic_unseen_moving_instances", "generic_unseen_moving_success",
             "library_speedup", "library_iteration_speedup", "library", "per_behaviour", "wall_s")
     print(json.dumps({k: report[k] for k in keys}, indent=2))
 

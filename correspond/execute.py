@@ -1,12 +1,23 @@
-"""Run a policy (a sequence of internal-model actions) with the pusher in the real physics."""
+"""Run a policy with the pusher in the real physics: a sequence of internal-model actions
+(open loop), or a state-to-action policy that reads the internal state back from the physics
+after every action (closed loop)."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from itertools import islice
 
 import numpy as np
 
-from correspond.internal_model import InternalModel, primitive
+from correspond.internal_model import (
+    ACTION_TIMEOUT_S,
+    SETTLE_S,
+    SETTLE_SPEED_MPS,
+    InternalModel,
+    Simulator,
+    primitive,
+)
 from world.controllers import ControlError
 from world.episode import Episode, run_episode, target_bins
 from world.physics import Physics
@@ -44,3 +55,57 @@ def execute_policy(
     episode = run_episode(spec, "pusher", script, seed)
     truth = episode.truth
     return episode, task_reward(spec, truth.xy_m[-1], truth.bin_index[-1])
+
+
+@dataclass(frozen=True)
+class ClosedLoopRun:
+    """A policy run in the physics, state by state: states[0] is the start, states[i + 1] the
+    internal state read back after actions[i]."""
+
+    episode: Episode = field(repr=False)
+    states: tuple[int, ...]
+    actions: tuple[int, ...]
+    final: tuple[int, ...]  # the discrete state (cart, places) once the world has settled
+
+
+def execute_closed_loop(
+    spec: SceneSpec, model: InternalModel, start: int,
+    policy: Callable[[int], int | None], max_steps: int, seed: int,
+) -> ClosedLoopRun:
+    """From `spec` (the canonical placement of internal state `start`), ask `policy` for an
+    action (None is STOP), run it, let the world settle, snap the physics to the grid as the
+    internal model does, and ask again from the state read back. It ends at STOP, after
+    `max_steps` actions, or when the state read back is unknown to the model or already visited
+    (in a deterministic model a cycle only repeats itself). `final` reads the settled world
+    the same way, so it can be compared with an internal state."""
+    index = {tuple(row): i for i, row in enumerate(model.states.tolist())}
+    sim = Simulator(spec, model.locations_x_m)
+    spacing = float(model.locations_x_m[1] - model.locations_x_m[0])
+    states, actions = [start], []
+
+    def script(physics: Physics, rng: np.random.Generator) -> Iterator[None]:
+        rate = physics.spec.physics.frame_rate_hz
+        s = start
+        for _ in range(max_steps):
+            a = policy(s)
+            if a is None:
+                return
+            actions.append(a)
+            try:
+                yield from islice(primitive(physics, a, model.cart_x_m, spacing),
+                                  int(ACTION_TIMEOUT_S * rate))
+            except ControlError:
+                pass
+            for _ in range(int(SETTLE_S * rate)):
+                if np.abs(physics.v_mps).max() < SETTLE_SPEED_MPS:
+                    break
+                yield
+            s = index.get(sim.snap(physics), -1)
+            if s < 0 or s in states:
+                return
+            states.append(s)
+
+    episode = run_episode(spec, "pusher", script, seed)
+    truth = episode.truth
+    final = sim.read(truth.xy_m[-1], truth.bin_index[-1], float(truth.agent_xy_m[-1, 0]))
+    return ClosedLoopRun(episode, tuple(states), tuple(actions), final)

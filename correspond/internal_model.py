@@ -155,11 +155,16 @@ class Simulator:
         return self.snap(physics)
 
     def snap(self, physics: Physics) -> tuple[int, ...]:
-        bins = physics.bin_index(physics.xy_m)
+        return self.read(physics.xy_m, physics.bin_index(physics.xy_m),
+                         physics.pusher_body.position.x)
+
+    def read(self, xy_m: np.ndarray, bins: np.ndarray, cart_x_m: float) -> tuple[int, ...]:
+        """The discrete state of items at `xy_m` (bin index per item, -1 on the floor) and the
+        cart at `cart_x_m`."""
         places = [self.n_loc + int(b) if b >= 0 else -1 for b in bins]
         free = set(np.flatnonzero(self.item_ok).tolist())
-        on_floor = np.flatnonzero(bins < 0)
-        xs = physics.xy_m[:, 0]
+        on_floor = np.flatnonzero(np.asarray(bins) < 0)
+        xs = xy_m[:, 0]
         # Nearest free location first for the item closest to a location: two items never share.
         pairs = sorted((abs(self.loc[j] - xs[k]), int(k), j) for k in on_floor for j in free)
         for _, k, j in pairs:
@@ -167,7 +172,7 @@ class Simulator:
                 continue
             places[k] = j
             free.discard(j)
-        cart = int(np.argmin(np.abs(self.cart - physics.pusher_body.position.x)))
+        cart = int(np.argmin(np.abs(self.cart - cart_x_m)))
         return (cart, *places)
 
 

@@ -91,17 +91,20 @@ class Learner:
             self._rewards[key] = execute_policy(d.spec, d.model, result.robot_actions, 0)[1]
         return self._rewards[key]
 
-    def search(self, k: int, noisy: bool) -> SearchResult:
+    def search(self, k: int, noisy: bool, guided: bool = True) -> SearchResult:
+        """A* under D (plus noise if `noisy`), led by the demonstration's proposals if it has
+        them and `guided`."""
         d = self.demos[k]
         cost = self.net.matrix(d.features)
         if noisy:
             sigma = self.config.exploration_sigma * float(cost.std() + 1e-6)
             cost = np.maximum(cost + self.rng.normal(0.0, sigma, size=cost.shape), 0.0)
-        return astar(d.model.successors, cost, d.model.start, proposals=d.proposals)
+        return astar(d.model.successors, cost, d.model.start,
+                     proposals=d.proposals if guided else None)
 
-    def step(self, iteration: int) -> IterationRecord:
-        current = tuple(self.search(k, noisy=False) for k in range(len(self.demos)))
-        new = tuple(self.search(k, noisy=True) for k in range(len(self.demos)))
+    def step(self, iteration: int, guided: bool = True) -> IterationRecord:
+        current = tuple(self.search(k, False, guided) for k in range(len(self.demos)))
+        new = tuple(self.search(k, True, guided) for k in range(len(self.demos)))
         r_cur = np.array([self.reward(k, r) for k, r in enumerate(current)])
         r_new = np.array([self.reward(k, r) for k, r in enumerate(new)])
         self.update(current, new, r_cur, r_new)
@@ -202,12 +205,16 @@ def learn(
     rng: np.random.Generator,
     torch_generator: torch.Generator,
     on_iteration: Callable[[IterationRecord], None] | None = None,
+    guided_iterations: int | None = None,
 ) -> tuple[Learner, list[IterationRecord]]:
+    """Run `config.iterations` learning iterations (fewer with `stop_after_solved`); the
+    demonstrations' proposals lead the search in the first `guided_iterations` (all if None),
+    after which learning goes on with the same D and no guide."""
     learner = Learner(demos, config, rng, torch_generator)
     history: list[IterationRecord] = []
     solved_run = 0
     for i in range(config.iterations):
-        record = learner.step(i)
+        record = learner.step(i, guided_iterations is None or i < guided_iterations)
         history.append(record)
         if on_iteration is not None:
             on_iteration(record)

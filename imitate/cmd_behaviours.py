@@ -72,12 +72,17 @@ def report_of(outcome: BehaviourOutcome, wall_s: float) -> dict[str, Any]:
             "end_state": model.states[inst.end].tolist(),
             "actions": [model.action_names[a] for a in att.rollout.actions],
             "stop_state": model.states[att.rollout.states[-1]].tolist(),
+            "executed_actions": [model.action_names[a] for a in att.run.actions],
+            "executed_states": [model.states[s].tolist() for s in att.run.states],
             "optimal": att.optimal, "reached": att.reached,
         })
     nodes_ratio, iterations_ratio = speedup_ratios(outcome.speedups)
     generic_instances = [a.reached for g in outcome.generic for a in g.attempts]
     tested = [g.success for g in outcome.generic if g.attempts]
-    moving = [lb.attempt.reached for lb in outcome.learned if lb.instance.changes_state]
+    changing = [lb.attempt.reached for lb in outcome.learned if lb.instance.changes_state]
+    moving = [lb.attempt.reached for lb in outcome.learned if lb.instance.moves_items]
+    generic_moving = [a.reached for g in outcome.generic
+                      for i, a in zip(g.instances, g.attempts, strict=True) if i.moves_items]
     return {
         "task": outcome.task,
         "seed": outcome.seed,
@@ -85,11 +90,15 @@ def report_of(outcome: BehaviourOutcome, wall_s: float) -> dict[str, Any]:
         "behaviour_instances": len(outcome.learned),
         "behaviour_success": fraction([lb.attempt.reached for lb in outcome.learned]),
         "behaviour_optimal": fraction([lb.attempt.optimal for lb in outcome.learned]),
+        "changing_instances": len(changing),
+        "changing_success": fraction(changing),
         "moving_instances": len(moving),
         "moving_success": fraction(moving),
         "generic_unseen_success": fraction(tested),
         "generic_unseen_layouts": len(tested),
         "generic_unseen_instance_success": fraction(generic_instances),
+        "generic_unseen_moving_instances": len(generic_moving),
+        "generic_unseen_moving_success": fraction(generic_moving),
         "generic_unseen": [{"seed": g.seed, "instances": len(g.attempts),
                             "reached": sum(a.reached for a in g.attempts), "success": g.success}
                            for g in outcome.generic],
@@ -126,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
     config = BehaviourConfig(n_objects=args.objects, n_locations=args.locations,
                              n_unseen=args.unseen, n_new=args.new,
                              sarsa=SarsaConfig(episodes=args.episodes),
-                             d_layouts=min(2, args.demos)).validate()
+                             d_layouts=min(BehaviourConfig.d_layouts, args.demos)).validate()
     console = Console(soft_wrap=True, stderr=True)
     start = time.perf_counter()
     outcome = run_behaviours(args.task, args.seed, args.demos, config,

@@ -21,7 +21,7 @@ import torch
 
 from behaviours.log import log_learned
 from behaviours.run import Executor, LearnedBehaviour, behaviour_instances
-from behaviours.sarsa import Instance, SarsaConfig, concrete_problem, greedy_rollout, sarsa
+from behaviours.sarsa import Instance, SarsaConfig, concrete_problem, sarsa
 from correspond.config import InternalModelConfig, LearnConfig
 from correspond.internal_model import cached_internal_model
 from correspond.learn import IterationRecord, Learner, learn
@@ -114,8 +114,8 @@ def map_behaviours(layout: Layout, learner: Learner, config: SarsaConfig,
         problem = concrete_problem(Instance(layout.model.successors, inst.start,
                                             inst.stop_reward))
         result = sarsa(problem, config, rng)
-        rollout = greedy_rollout(problem, result, 0, config.max_steps)
-        learned.append(LearnedBehaviour(inst, result, executor.attempt(inst, rollout)))
+        learned.append(LearnedBehaviour(inst, result,
+                                        executor.attempt(inst, problem, result, config.max_steps)))
         if on_behaviour is not None:
             on_behaviour(n + 1, len(instances))
     return BehaviourStage((layout,), tuple(learned))

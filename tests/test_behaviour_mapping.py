@@ -14,8 +14,16 @@ from behaviours.library import (
     library_proposals,
     relative_encoding,
 )
-from behaviours.run import Imitation, Speedup, own_states, own_stop_reward, speedup_ratios
-from behaviours.sarsa import Instance, SarsaConfig, concrete_problem, sarsa
+from behaviours.run import (
+    BehaviourInstance,
+    Executor,
+    Imitation,
+    Speedup,
+    own_states,
+    own_stop_reward,
+    speedup_ratios,
+)
+from behaviours.sarsa import Instance, SarsaConfig, SarsaResult, concrete_problem, sarsa
 from correspond.config import InternalModelConfig
 from correspond.features import match_items
 from correspond.internal_model import InternalModel
@@ -90,8 +98,31 @@ def test_library_proposes_its_policies_actions_where_it_knows_the_behaviour(layo
 
 def test_speedup_sums_over_layouts_and_counts_unsolved_cost():
     solved = Speedup(1, Imitation(900, 3, True), Imitation(100, 1, True), 0.0)
-    hard = Speedup(2, Imitation(3000, 30, False), Imitation(3200, 33, False), -1.0)
+    hard = Speedup(2, Imitation(3000, 30, False), Imitation(3200, 30, False), -1.0)
     assert speedup_ratios((solved,)) == (9.0, 3.0)
     nodes, iterations = speedup_ratios((solved, hard))
-    assert nodes == pytest.approx(3900 / 3300) and iterations == pytest.approx(33 / 34)
+    assert nodes == pytest.approx(3900 / 3300) and iterations == pytest.approx(33 / 31)
     assert speedup_ratios(()) == (None, None)
+
+
+def stop_everywhere(model: InternalModel) -> SarsaResult:
+    """A policy that never tried anything: STOP in every state."""
+    shape = (model.n_states, model.successors.shape[1] + 1)
+    return SarsaResult(np.zeros(shape), np.zeros(shape, dtype=np.int64), np.zeros(0), np.zeros(0))
+
+
+def test_an_instance_is_reached_when_the_items_are_where_its_end_has_them(layout):
+    model = layout.model
+    start = model.start
+    cart_only = next(int(t) for t in model.successors[start]
+                     if (model.states[t, 1:] == model.states[start, 1:]).all() and t != start)
+    item_moved = next(int(t) for t in model.successors[start]
+                      if (model.states[t, 1:] != model.states[start, 1:]).any())
+    executor = Executor([layout])
+    for end, reached in ((cart_only, True), (item_moved, False)):
+        reward = np.zeros(model.n_states)
+        inst = BehaviourInstance(0, 0, "ball", "rolling", 0, start, end, reward,
+                                 moves_items=end == item_moved)
+        problem = concrete_problem(Instance(model.successors, start, reward))
+        attempt = executor.attempt(inst, problem, stop_everywhere(model), 12)
+        assert attempt.run.actions == () and attempt.reached is reached

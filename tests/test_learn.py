@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
@@ -107,3 +109,23 @@ def test_bad_learning_config_is_rejected(demo):
         LearnConfig(update="gradient").validate()
     with pytest.raises(ImitateError, match="at least one demonstration"):
         Learner([], LearnConfig(), np.random.default_rng(0), torch.Generator())
+
+
+def test_proposals_lead_only_the_first_guided_iterations(demo):
+    asked_in: list[int] = []
+    done: list[int] = []
+
+    def proposals(s: int, j: int) -> list[int] | None:
+        asked_in.append(len(done))
+        return None
+
+    guided = replace(demo, proposals=proposals)
+    learn([guided], LearnConfig(iterations=3), np.random.default_rng(0),
+          torch.Generator().manual_seed(0), on_iteration=lambda r: done.append(r.iteration),
+          guided_iterations=1)
+    assert asked_in and set(asked_in) == {0}
+    asked_in.clear()
+    done.clear()
+    learn([guided], LearnConfig(iterations=3), np.random.default_rng(0),
+          torch.Generator().manual_seed(0), on_iteration=lambda r: done.append(r.iteration))
+    assert set(asked_in) == {0, 1, 2}
