@@ -3,13 +3,16 @@
     python benchmarks/behaviour_targets.py [--demos 20] [--unseen 10] [--seed 0] [--d-layouts 5]
         [--new 10]
 
-Targets: behaviour_success >= 0.9 over the instances in the demonstrations; generic policies
-succeed on >= 80% of the unseen layouts (every instance there that changes the internal state:
+Targets: behaviour_success >= 0.9 over the instances in the demonstrations (reached: the
+settled items, run closed loop, read as the end state); generic policies succeed on >= 80% of
+the unseen layouts (every instance there that changes the internal state:
 generic_unseen_layouts counts the layouts with at least one); with the library, A* nodes
 expanded and learning iterations until reward 0 drop >= 2x on new seeds of clean
 (library_speedup, library_iteration_speedup). A new layout that learning never solves within
 its 30 iterations counts what it spent there, a lower bound on its cost; `library.new_layouts`
-has every layout.
+has every layout. Read beside them: changing_* (instances whose end differs from their start),
+moving_* (those whose end moves an item, the only ones a STOP cannot reach) and
+generic_unseen_optimal (how often a generic policy stops in the instance's best state).
 """
 
 from __future__ import annotations
@@ -43,7 +46,8 @@ def main() -> None:
     keys = ("demos", "behaviour_instances", "behaviour_success", "behaviour_optimal",
             "changing_instances", "changing_success", "moving_instances", "moving_success",
             "generic_unseen_success", "generic_unseen_layouts", "generic_unseen_instance_success",
-            "generic_unseen_moving_instances", "generic_unseen_moving_success",
+            "generic_unseen_optimal", "generic_unseen_moving_instances",
+            "generic_unseen_moving_success",
             "library_speedup", "library_iteration_speedup", "library", "per_behaviour", "wall_s")
     print(json.dumps({k: report[k] for k in keys}, indent=2))
 

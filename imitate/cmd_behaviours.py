@@ -97,6 +97,8 @@ def report_of(outcome: BehaviourOutcome, wall_s: float) -> dict[str, Any]:
         "generic_unseen_success": fraction(tested),
         "generic_unseen_layouts": len(tested),
         "generic_unseen_instance_success": fraction(generic_instances),
+        "generic_unseen_optimal": fraction([a.optimal for g in outcome.generic
+                                            for a in g.attempts]),
         "generic_unseen_moving_instances": len(generic_moving),
         "generic_unseen_moving_success": fraction(generic_moving),
         "generic_unseen": [{"seed": g.seed, "instances": len(g.attempts),
@@ -146,8 +148,8 @@ def run(args: argparse.Namespace) -> int:
                     f"behaviours {args.task} seed {args.seed}", behaviours_blueprint(),
                     lambda rec: log_outcome(rec, outcome, report))
     write_json_atomic(args.report, report)
-    keys = ("behaviour_instances", "behaviour_success", "generic_unseen_success",
-            "library_speedup")
+    keys = ("behaviour_instances", "behaviour_success", "moving_success",
+            "generic_unseen_success", "library_speedup", "library_iteration_speedup")
     print_rows("imitate behaviours", [(key, str(report[key])) for key in keys]
                   + [("recording", escape(str(args.out)))], 26)
     return 0
