@@ -195,24 +195,18 @@ def behaviour_instances(k: int, layout: Layout, cost: np.ndarray,
     return out
 
 
-class Executor:
-    """Runs a policy for a behaviour instance in the physics, closed loop, from the instance's
-    start state placed in pymunk."""
-
-    def __init__(self, layouts: list[Layout]):
-        self.layouts = layouts
-
-    def attempt(self, inst: BehaviourInstance, problem: Problem, result: SarsaResult,
-                max_steps: int) -> Attempt:
-        layout = self.layouts[inst.layout]
-        model = layout.model
-        placed = Simulator(layout.spec, model.locations_x_m).scene_at(
-            tuple(model.states[inst.start].tolist()), np.zeros(model.states.shape[1]))
-        run = execute_closed_loop(placed, model, inst.start, greedy_policy(problem, result),
-                                  max_steps, layout.seed)
-        rollout = greedy_rollout(problem, result, 0, max_steps)
-        return Attempt(rollout, run, run.final[1:] == tuple(model.states[inst.end, 1:].tolist()),
-                       rollout.states[-1] == inst.end)
+def execute_behaviour(layout: Layout, inst: BehaviourInstance, problem: Problem,
+                      result: SarsaResult, max_steps: int) -> Attempt:
+    """Run the greedy policy for `inst` (an instance in `layout`) in the physics, closed loop,
+    from the instance's start state placed in pymunk."""
+    model = layout.model
+    placed = Simulator(layout.spec, model.locations_x_m).scene_at(
+        tuple(model.states[inst.start].tolist()), np.zeros(model.states.shape[1]))
+    run = execute_closed_loop(placed, model, inst.start, greedy_policy(problem, result),
+                              max_steps, layout.seed)
+    rollout = greedy_rollout(problem, result, 0, max_steps)
+    return Attempt(rollout, run, run.final[1:] == tuple(model.states[inst.end, 1:].tolist()),
+                   rollout.states[-1] == inst.end)
 
 
 @dataclass(frozen=True)
@@ -315,15 +309,14 @@ def train_library(layouts: list[Layout], instances: list[BehaviourInstance],
 
 def test_generic(layouts: list[Layout], instances: list[BehaviourInstance], library: Library,
                  config: BehaviourConfig) -> tuple[GenericTest, ...]:
-    executor = Executor(layouts)
     tests = []
     for k, layout in enumerate(layouts):
         mine = [i for i in instances if i.layout == k and library.get(i.label, i.shape)]
         attempts = []
         for inst, g in zip(mine, generic_instances(layouts, mine), strict=True):
             entry = library.get(inst.label, inst.shape)
-            attempts.append(executor.attempt(inst, generic_problem([g]), entry.as_result(),
-                                             config.sarsa.max_steps))
+            attempts.append(execute_behaviour(layout, inst, generic_problem([g]),
+                                              entry.as_result(), config.sarsa.max_steps))
         tests.append(GenericTest(layout.seed, tuple(mine), tuple(attempts)))
     return tuple(tests)
 
@@ -377,14 +370,14 @@ def run_behaviours(
 
     instances = instances_of(layouts)
     say(f"SARSA on {len(instances)} behaviour instances")
-    executor = Executor(layouts)
     learned = []
     for inst in instances:
         problem = concrete_problem(
             Instance(layouts[inst.layout].model.successors, inst.start, inst.stop_reward))
         result = sarsa(problem, config.sarsa, rng)
         learned.append(LearnedBehaviour(
-            inst, result, executor.attempt(inst, problem, result, config.sarsa.max_steps)))
+            inst, result, execute_behaviour(layouts[inst.layout], inst, problem, result,
+                                            config.sarsa.max_steps)))
     say("generic policies")
     performed = [i for i in instances if i.changes_state]
     saved = save_library(train_library(layouts, performed, config, rng), library_dir)

@@ -13,10 +13,10 @@ import numpy as np
 from correspond.internal_model import (
     ACTION_TIMEOUT_S,
     SETTLE_S,
-    SETTLE_SPEED_MPS,
     InternalModel,
     Simulator,
     primitive,
+    settled,
 )
 from world.controllers import ControlError
 from world.episode import Episode, run_episode, target_bins
@@ -78,7 +78,6 @@ def execute_closed_loop(
     `max_steps` actions, or when the state read back is unknown to the model or already visited
     (in a deterministic model a cycle only repeats itself). `final` reads the settled world
     the same way, so it can be compared with an internal state."""
-    index = {tuple(row): i for i, row in enumerate(model.states.tolist())}
     sim = Simulator(spec, model.locations_x_m)
     spacing = float(model.locations_x_m[1] - model.locations_x_m[0])
     states, actions = [start], []
@@ -97,10 +96,10 @@ def execute_closed_loop(
             except ControlError:
                 pass
             for _ in range(int(SETTLE_S * rate)):
-                if np.abs(physics.v_mps).max() < SETTLE_SPEED_MPS:
+                if settled(physics):
                     break
                 yield
-            s = index.get(sim.snap(physics), -1)
+            s = model.index.get(sim.snap(physics), -1)
             if s < 0 or s in states:
                 return
             states.append(s)

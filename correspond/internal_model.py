@@ -25,6 +25,7 @@ import tempfile
 from collections import deque
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, replace
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -61,6 +62,11 @@ class InternalModel:
     @property
     def n_states(self) -> int:
         return self.states.shape[0]
+
+    @cached_property
+    def index(self) -> dict[tuple[int, ...], int]:
+        """State (cart, places...) -> its row in `states`."""
+        return {tuple(row): i for i, row in enumerate(self.states.tolist())}
 
     @property
     def n_locations(self) -> int:
@@ -149,7 +155,7 @@ class Simulator:
         except ControlError:
             return state
         for _ in range(int(SETTLE_S * physics.spec.physics.frame_rate_hz)):
-            if np.abs(physics.v_mps).max() < SETTLE_SPEED_MPS:
+            if settled(physics):
                 break
             physics.step_frame()
         return self.snap(physics)
@@ -174,6 +180,11 @@ class Simulator:
             free.discard(j)
         cart = int(np.argmin(np.abs(self.cart - cart_x_m)))
         return (cart, *places)
+
+
+def settled(physics: Physics) -> bool:
+    """Every item slower than `SETTLE_SPEED_MPS`: the moment an action's outcome is read."""
+    return bool(np.abs(physics.v_mps).max() < SETTLE_SPEED_MPS)
 
 
 def primitive(

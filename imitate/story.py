@@ -20,7 +20,7 @@ import rerun.blueprint as rrb
 import torch
 
 from behaviours.log import log_learned
-from behaviours.run import Executor, LearnedBehaviour, behaviour_instances
+from behaviours.run import LearnedBehaviour, behaviour_instances, execute_behaviour
 from behaviours.sarsa import Instance, SarsaConfig, concrete_problem, sarsa
 from correspond.config import InternalModelConfig, LearnConfig
 from correspond.internal_model import cached_internal_model
@@ -108,14 +108,14 @@ def map_behaviours(layout: Layout, learner: Learner, config: SarsaConfig,
     rolled out greedily and executed in the physics (thesis ch. 6, one layout)."""
     cost = learner.net.matrix(layout.as_demonstration().features)
     instances = behaviour_instances(0, layout, cost, config)
-    executor = Executor([layout])
     learned = []
     for n, inst in enumerate(instances):
         problem = concrete_problem(Instance(layout.model.successors, inst.start,
                                             inst.stop_reward))
         result = sarsa(problem, config, rng)
         learned.append(LearnedBehaviour(inst, result,
-                                        executor.attempt(inst, problem, result, config.max_steps)))
+                                        execute_behaviour(layout, inst, problem, result,
+                                                          config.max_steps)))
         if on_behaviour is not None:
             on_behaviour(n + 1, len(instances))
     return BehaviourStage((layout,), tuple(learned))

@@ -16,9 +16,9 @@ from behaviours.library import (
 )
 from behaviours.run import (
     BehaviourInstance,
-    Executor,
     Imitation,
     Speedup,
+    execute_behaviour,
     own_states,
     own_stop_reward,
     speedup_ratios,
@@ -118,11 +118,10 @@ def test_an_instance_is_reached_when_the_items_are_where_its_end_has_them(layout
                      if (model.states[t, 1:] == model.states[start, 1:]).all() and t != start)
     item_moved = next(int(t) for t in model.successors[start]
                       if (model.states[t, 1:] != model.states[start, 1:]).any())
-    executor = Executor([layout])
     for end, reached in ((cart_only, True), (item_moved, False)):
         reward = np.zeros(model.n_states)
         inst = BehaviourInstance(0, 0, "ball", "rolling", 0, start, end, reward,
                                  moves_items=end == item_moved)
         problem = concrete_problem(Instance(model.successors, start, reward))
-        attempt = executor.attempt(inst, problem, stop_everywhere(model), 12)
-        assert attempt.run.actions == () and attempt.reached is reached
+        tried = execute_behaviour(layout, inst, problem, stop_everywhere(model), 12)
+        assert tried.run.actions == () and tried.reached is reached
