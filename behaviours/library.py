@@ -5,12 +5,16 @@ layouts at once. Its state code is layout-independent, relative to a focus item:
 
     focus    the behaviour's item while it is on the floor, else the floor item nearest the cart;
     code 0   no item left on the floor;
-    else     1 + (dc, db, target_in_bin, others) in row-major order, with
+    else     1 + (dc, db, target_in_bin, others, goal) in row-major order, with
              dc = cart location - focus location, clipped to [-3, 3],
              db = focus location - its nearest goal bin (in location spacings), rounded and
                   clipped to [-4, 4] (the sign says on which side of the bin it lies),
              target_in_bin = the behaviour's item lies in a bin,
-             others = another item besides the focus is on the floor.
+             others = another item besides the focus is on the floor,
+             goal = where the behaviour's item is to end, relative to where it is: there (or
+                    beyond reach, in a bin), in a bin, or goal - place clipped to [-2, 2].
+The goal makes the policy goal-conditioned: one behaviour label covers ends that move the item
+and ends where only the cart moves, and without it the two share every code.
 Its actions are relative too: drive to the focus location + d for d in (-2, -1, 1, 2) (clipped
 to the floor), then the four pushes; STOP last. A library maps (behaviour label, item shape) to
 such a policy; it is saved as one .npz (Q, visits, JSON metadata), written atomically.
@@ -32,6 +36,7 @@ from correspond.features import match_items
 from correspond.internal_model import InternalModel
 from correspond.search import Proposals
 from observe.model import DemonstrationModel
+from observe.segment import STATE_FEATURES
 from world.episode import target_bins
 from world.errors import ImitateError
 from world.spec import SceneSpec
@@ -40,10 +45,12 @@ from world.vocabulary import Behaviour
 MOVE_OFFSETS = (-2, -1, 1, 2)
 N_PUSHES = 4
 N_GENERIC_ACTIONS = len(MOVE_OFFSETS) + N_PUSHES
-DC_MAX, DB_MAX = 3, 4
-N_CODES = 1 + (2 * DC_MAX + 1) * (2 * DB_MAX + 1) * 2 * 2
+DC_MAX, DB_MAX, GOAL_MAX = 3, 4, 2
+GOAL_THERE, GOAL_BIN = 0, 2 * GOAL_MAX + 1  # goal codes besides the offsets 1 .. 2 * GOAL_MAX
+N_GOALS = GOAL_BIN + 1
+N_CODES = 1 + (2 * DC_MAX + 1) * (2 * DB_MAX + 1) * 2 * 2 * N_GOALS
 LIBRARY_FILE = "library.npz"
-LIBRARY_VERSION = 1
+LIBRARY_VERSION = 2
 
 
 @dataclass(frozen=True)
@@ -55,10 +62,21 @@ class GenericInstance:
     actions: np.ndarray  # (S, N_GENERIC_ACTIONS) int, each generic action as a model action
 
 
+def goal_code(place: int, goal: int, n_locations: int) -> int:
+    """Where an item at `place` is to end (`goal`, a place), relative to it (module docstring)."""
+    if place >= n_locations or place == goal:
+        return GOAL_THERE
+    if goal >= n_locations:
+        return GOAL_BIN
+    offset = int(np.clip(goal - place, -GOAL_MAX, GOAL_MAX))
+    return offset + GOAL_MAX + (offset < 0)
+
+
 def relative_encoding(
-    spec: SceneSpec, model: InternalModel, item: int
+    spec: SceneSpec, model: InternalModel, item: int, goal: int
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(codes (S,), actions (S, N_GENERIC_ACTIONS)) for behaviours of `item` (spec order)."""
+    """(codes (S,), actions (S, N_GENERIC_ACTIONS)) for a behaviour that takes `item` (spec
+    order) to the place `goal`."""
     n_loc = model.n_locations
     spacing = float(model.locations_x_m[1] - model.locations_x_m[0])
     bin_loc = (model.bin_x_m - model.locations_x_m[0]) / spacing
@@ -86,7 +104,8 @@ def relative_encoding(
         in_bin = int(places[item] >= n_loc)
         others = int(len(floor) > 1)
         cell = (dc + DC_MAX) * (2 * DB_MAX + 1) + (db + DB_MAX)
-        codes[s] = 1 + (cell * 2 + in_bin) * 2 + others
+        codes[s] = 1 + ((cell * 2 + in_bin) * 2 + others) * N_GOALS + goal_code(
+            places[item], goal, n_loc)
     return codes, actions
 
 
@@ -101,15 +120,26 @@ def generic_problem(instances: list[GenericInstance]) -> Problem:
     )
 
 
+def observed_goal(model: InternalModel, observed: DemonstrationModel, track: int, j: int) -> int:
+    """The place a track holds at the end of its behaviour from slice j (slice j + 1, or j at
+    the last slice): the bin nearest its x if it is seen in one, else the floor location."""
+    held = observed.features[min(j + 1, observed.n_slices - 1), track]
+    x_m = np.nan_to_num(held[STATE_FEATURES.index("x_m")])
+    if held[STATE_FEATURES.index("bin")] >= 0:
+        return model.n_locations + int(np.argmin(np.abs(model.bin_x_m - x_m)))
+    return int(np.argmin(np.abs(model.locations_x_m - x_m)))
+
+
 def library_proposals(library: Library, spec: SceneSpec, model: InternalModel,
                       observed: DemonstrationModel) -> Proposals:
     """The library as correspond's search guide (`correspond.search.astar`): at node (s, j), for
     every item whose observed behaviour at slice j has a policy for its shape, that policy's
-    greedy action in s (none if it would STOP). None (no guidance) where no item's behaviour is
-    in the library, or where a policy never met s's code in training."""
+    greedy action in s (none if it would STOP), with the goal the item is seen to reach
+    (`observed_goal`). None (no guidance) where no item's behaviour is in the library, or where
+    a policy never met s's code in training."""
     track_of = match_items(spec, observed)
     per_slice: list[list[tuple[LibraryEntry, np.ndarray, np.ndarray]]] = []
-    tables: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    tables: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
     for j in range(observed.n_slices):
         known = []
         for item, track in enumerate(track_of):
@@ -117,9 +147,10 @@ def library_proposals(library: Library, spec: SceneSpec, model: InternalModel,
             shape = spec.objects[item].shape
             entry = library.get(Behaviour(code).name, shape) if code >= 0 else None
             if entry is not None:
-                if item not in tables:
-                    tables[item] = relative_encoding(spec, model, item)
-                known.append((entry, *tables[item]))
+                key = (item, observed_goal(model, observed, int(track), j))
+                if key not in tables:
+                    tables[key] = relative_encoding(spec, model, *key)
+                known.append((entry, *tables[key]))
         per_slice.append(known)
     memo: dict[tuple[int, int], list[int] | None] = {}
 

@@ -15,11 +15,12 @@
 4. Generic policies per (label, shape) trained over the demonstration layouts on the instances
    that change the internal state (where the mapping says nothing changes there is nothing to
    perform, and such instances would only teach STOP), tested on the same kind of instances in
-   unseen layouts; they form the library.
+   unseen layouts; they form the library. Each policy is goal-conditioned: its code says where
+   the instance's end state puts the item (`behaviours.library`).
 5. Library speedup on new layouts: learning D from scratch on each one's demonstration, with
    the library guiding correspond's A* in the first `guided_iterations` (the action each
-   item's policy takes for the behaviour it shows at that slice costs a tenth of D) against
-   without it.
+   item's policy takes for the behaviour it shows at that slice, toward the place it is seen
+   at after it, costs a tenth of D) against without it.
 """
 
 from __future__ import annotations
@@ -278,14 +279,16 @@ def learn_distance(layouts: list[Layout], config: BehaviourConfig, seed: int) ->
 
 
 def generic_instances(layouts: list[Layout], instances: list[BehaviourInstance]):
-    """Each instance with its layout's relative encoding (cached per layout and item)."""
-    cache: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+    """Each instance with its layout's relative encoding toward the place its end state gives
+    its item (cached per layout, item and goal)."""
+    cache: dict[tuple[int, int, int], tuple[np.ndarray, np.ndarray]] = {}
     out = []
     for inst in instances:
         layout = layouts[inst.layout]
-        key = (inst.layout, inst.item)
+        goal = int(layout.model.states[inst.end, 1 + inst.item])
+        key = (inst.layout, inst.item, goal)
         if key not in cache:
-            cache[key] = relative_encoding(layout.spec, layout.model, inst.item)
+            cache[key] = relative_encoding(layout.spec, layout.model, inst.item, goal)
         codes, actions = cache[key]
         out.append(GenericInstance(
             Instance(layout.model.successors, inst.start, inst.stop_reward,
@@ -295,12 +298,13 @@ def generic_instances(layouts: list[Layout], instances: list[BehaviourInstance])
 
 def train_library(layouts: list[Layout], instances: list[BehaviourInstance],
                   config: BehaviourConfig, rng: np.random.Generator) -> Library:
+    """One generic policy per (label, shape). Q starts below every return: most codes are met
+    only a few times, and from an optimistic start an action tried once would look best."""
     entries = []
     for key in sorted({(i.label, i.shape) for i in instances}):
         group = [i for i in instances if (i.label, i.shape) == key]
         problem = generic_problem(generic_instances(layouts, group))
-        generic_config = SarsaConfig(**{**config.sarsa.__dict__,
-                                        "episodes": config.generic_episodes})
+        generic_config = replace(config.sarsa, episodes=config.generic_episodes, q_init=None)
         result = sarsa(problem, generic_config, rng)
         seeds = tuple(sorted({layouts[i.layout].seed for i in group}))
         entries.append(LibraryEntry(key[0], key[1], result.q, result.visits, len(group), seeds))

@@ -7,11 +7,15 @@ import numpy as np
 import pytest
 
 from behaviours.library import (
+    GOAL_BIN,
+    GOAL_THERE,
     N_CODES,
     N_GENERIC_ACTIONS,
     Library,
     LibraryEntry,
+    goal_code,
     library_proposals,
+    observed_goal,
     relative_encoding,
 )
 from behaviours.run import (
@@ -81,7 +85,7 @@ def test_library_proposes_its_policies_actions_where_it_knows_the_behaviour(layo
     track = match_items(spec, observed)[0]
     label = Behaviour(int(observed.behaviour[0, track])).name
     shape = spec.objects[0].shape
-    _, actions = relative_encoding(spec, model, 0)
+    _, actions = relative_encoding(spec, model, 0, goal=0)
     unknown = [j for j in range(observed.n_slices)
                if Behaviour(int(observed.behaviour[j, track])).name != label]
     push = library_proposals(Library((entry_for(label, shape, 5),)), spec, model, observed)
@@ -94,6 +98,40 @@ def test_library_proposes_its_policies_actions_where_it_knows_the_behaviour(layo
     unseen = library_proposals(Library((entry_for(label, shape, 5, visited=False),)), spec,
                                model, observed)
     assert unseen(model.start, 0) is None, "a code never met in training opens all"
+
+
+def test_goal_code_says_where_the_item_is_to_end():
+    n = 10
+    assert goal_code(5, 5, n) == GOAL_THERE
+    assert goal_code(n, 3, n) == GOAL_THERE, "out of a bin there is nothing left to do"
+    assert goal_code(5, n + 1, n) == GOAL_BIN
+    offsets = [goal_code(5, g, n) for g in (3, 4, 6, 7)]
+    assert len(set(offsets) | {GOAL_THERE, GOAL_BIN}) == 6, "each offset has its own code"
+    assert goal_code(5, 0, n) == goal_code(5, 3, n) and goal_code(5, 9, n) == goal_code(5, 7, n)
+
+
+def test_the_same_state_codes_apart_toward_different_goals(layout):
+    spec, model = layout.spec, layout.model
+    there, _ = relative_encoding(spec, model, 0, goal=int(model.states[model.start, 1]))
+    into_bin, _ = relative_encoding(spec, model, 0, goal=model.n_locations)
+    on_floor = model.states[:, 1] < model.n_locations
+    assert (there[on_floor] != into_bin[on_floor]).all()
+    assert (there[~on_floor] == into_bin[~on_floor]).all(), "the item's goal no longer matters"
+
+
+def test_observed_goal_is_the_bin_or_the_location_the_item_is_seen_at(layout):
+    model, observed = layout.model, layout.observed
+    track = int(match_items(layout.spec, observed)[0])
+    spacing = model.locations_x_m[1] - model.locations_x_m[0]
+    seen_in_bin = observed.features[:, track, 6] >= 0
+    assert seen_in_bin[-1] and not seen_in_bin[0], "the clean demonstration bins the item"
+    for j in range(observed.n_slices):
+        goal = observed_goal(model, observed, track, j)
+        end = min(j + 1, observed.n_slices - 1)
+        if seen_in_bin[end]:
+            assert goal >= model.n_locations
+        else:
+            assert abs(model.locations_x_m[goal] - observed.features[end, track, 0]) <= spacing / 2
 
 
 def test_speedup_sums_over_layouts_and_counts_unsolved_cost():

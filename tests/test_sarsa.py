@@ -7,6 +7,7 @@ from behaviours.sarsa import (
     Instance,
     SarsaConfig,
     concrete_problem,
+    greedy_action,
     greedy_rollout,
     sarsa,
 )
@@ -72,3 +73,19 @@ def test_expected_sarsa_finds_the_one_action_worth_taking_among_many_bad_ones():
     assert rollout.states == (0, 1) and rollout.stop_reward == -0.70
     sampled = sarsa(problem, SarsaConfig(episodes=3000, expected=False), np.random.default_rng(3))
     assert not np.array_equal(sampled.q, expected.q)
+
+
+def test_a_pessimistic_start_does_not_favour_an_action_tried_once():
+    """What the generic policies rely on: from Q = 0 one try of a bad move looks better than
+    STOP tried three times; from below every return it does not."""
+    successors = np.array([[1], [1]])
+    reward = np.array([-0.5, -1.0])  # moving on only makes it worse
+    picked = {}
+    for q_init in (0.0, None):
+        config = SarsaConfig(episodes=4, epsilon=1.0, epsilon_final=1.0, max_steps=1,
+                             q_init=q_init)
+        result = sarsa(concrete_problem(Instance(successors, 0, reward)), config,
+                       np.random.default_rng(0))
+        assert result.visits[0].tolist() == [1, 3]
+        picked[q_init] = greedy_action(result.q[0], result.visits[0])
+    assert picked == {0.0: 0, None: 1}
