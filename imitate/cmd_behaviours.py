@@ -150,6 +150,7 @@ def run(args: argparse.Namespace) -> int:
     write_json_atomic(args.report, report)
     keys = ("behaviour_instances", "behaviour_success", "moving_success",
             "generic_unseen_success", "library_speedup", "library_iteration_speedup")
-    print_rows("imitate behaviours", [(key, str(report[key])) for key in keys]
-                  + [("recording", escape(str(args.out)))], 26)
+    rows = [(key, f"{report[key]:.3f}" if isinstance(report[key], float) else str(report[key]))
+            for key in keys]
+    print_rows("imitate behaviours", rows + [("recording", escape(str(args.out)))], 27)
     return 0
