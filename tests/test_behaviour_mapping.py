@@ -32,6 +32,7 @@ from correspond.config import InternalModelConfig
 from correspond.features import match_items
 from correspond.internal_model import InternalModel
 from correspond.run import solvable_layouts
+from observe.segment import STATE_FEATURES
 from world.vocabulary import Behaviour
 
 
@@ -123,7 +124,7 @@ def test_observed_goal_is_the_bin_or_the_location_the_item_is_seen_at(layout):
     model, observed = layout.model, layout.observed
     track = int(match_items(layout.spec, observed)[0])
     spacing = model.locations_x_m[1] - model.locations_x_m[0]
-    seen_in_bin = observed.features[:, track, 6] >= 0
+    seen_in_bin = observed.features[:, track, STATE_FEATURES.index("bin")] >= 0
     assert seen_in_bin[-1] and not seen_in_bin[0], "the clean demonstration bins the item"
     for j in range(observed.n_slices):
         goal = observed_goal(model, observed, track, j)
@@ -131,7 +132,8 @@ def test_observed_goal_is_the_bin_or_the_location_the_item_is_seen_at(layout):
         if seen_in_bin[end]:
             assert goal >= model.n_locations
         else:
-            assert abs(model.locations_x_m[goal] - observed.features[end, track, 0]) <= spacing / 2
+            x_m = observed.features[end, track, STATE_FEATURES.index("x_m")]
+            assert abs(model.locations_x_m[goal] - x_m) <= spacing / 2
 
 
 def test_speedup_sums_over_layouts_and_counts_unsolved_cost():
