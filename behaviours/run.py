@@ -111,6 +111,11 @@ class BehaviourInstance:
     moves_items: bool  # the end state has an item elsewhere than the start state does
 
     @property
+    def key(self) -> tuple[str, str]:
+        """The library key of the policy that performs it: (label, shape)."""
+        return (self.label, self.shape)
+
+    @property
     def changes_state(self) -> bool:
         """The mapping puts its end elsewhere than its start: there is something to perform."""
         return self.start != self.end
@@ -301,8 +306,8 @@ def train_library(layouts: list[Layout], instances: list[BehaviourInstance],
     """One generic policy per (label, shape). Q starts below every return: most codes are met
     only a few times, and from an optimistic start an action tried once would look best."""
     entries = []
-    for key in sorted({(i.label, i.shape) for i in instances}):
-        group = [i for i in instances if (i.label, i.shape) == key]
+    for key in sorted({i.key for i in instances}):
+        group = [i for i in instances if i.key == key]
         problem = generic_problem(generic_instances(layouts, group))
         generic_config = replace(config.sarsa, episodes=config.generic_episodes, q_init=None)
         result = sarsa(problem, generic_config, rng)
@@ -315,10 +320,10 @@ def test_generic(layouts: list[Layout], instances: list[BehaviourInstance], libr
                  config: BehaviourConfig) -> tuple[GenericTest, ...]:
     tests = []
     for k, layout in enumerate(layouts):
-        mine = [i for i in instances if i.layout == k and library.get(i.label, i.shape)]
+        mine = [i for i in instances if i.layout == k and library.get(*i.key)]
         attempts = []
         for inst, g in zip(mine, generic_instances(layouts, mine), strict=True):
-            entry = library.get(inst.label, inst.shape)
+            entry = library.get(*inst.key)
             attempts.append(execute_behaviour(layout, inst, generic_problem([g]),
                                               entry.as_result(), config.sarsa.max_steps))
         tests.append(GenericTest(layout.seed, tuple(mine), tuple(attempts)))

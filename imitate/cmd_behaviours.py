@@ -102,12 +102,20 @@ def report_of(outcome: BehaviourOutcome, wall_s: float) -> dict[str, Any]:
         "generic_unseen_moving_instances": len(generic_moving),
         "generic_unseen_moving_success": fraction(generic_moving),
         "generic_unseen": [{"seed": g.seed, "instances": len(g.attempts),
-                            "reached": sum(a.reached for a in g.attempts), "success": g.success}
+                            "reached": sum(a.reached for a in g.attempts), "success": g.success,
+                            "attempts": [{"item": i.item, "label": i.label, "shape": i.shape,
+                                          "moves_items": i.moves_items, "reached": a.reached}
+                                         for i, a in zip(g.instances, g.attempts, strict=True)]}
                            for g in outcome.generic],
         "library_speedup": nodes_ratio,
         "library_iteration_speedup": iterations_ratio,
         "library": {
             "entries": [f"{e.label}/{e.shape}" for e in outcome.library.entries],
+            "trained_on": {f"{e.label}/{e.shape}": {
+                "instances": e.n_instances,
+                "moving": sum(lb.instance.moves_items and lb.instance.changes_state
+                              for lb in outcome.learned if lb.instance.key == e.key)}
+                for e in outcome.library.entries},
             "new_layouts": [
                 {"seed": sp.seed, "nodes_without": sp.without.nodes,
                  "nodes_with": sp.with_library.nodes,

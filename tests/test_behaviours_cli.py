@@ -31,8 +31,8 @@ def test_library_that_is_a_file_exits_2(tmp_path, capsys):
 
 def test_tiny_run_writes_verified_recording_and_report(tmp_path):
     out, report = tmp_path / "b.rrd", tmp_path / "b.json"
-    code = main(["behaviours", "--task", "clean", "--seed", "0", "--demos", "1",
-                 "--objects", "1", "--locations", "5", "--unseen", "1", "--new", "1",
+    code = main(["behaviours", "--task", "clean", "--seed", "0", "--demos", "2",
+                 "--objects", "1", "--locations", "5", "--unseen", "2", "--new", "1",
                  "--episodes", "300",
                  "--library", str(tmp_path / "lib"), "--cache", str(tmp_path / "cache"),
                  "--out", str(out), "--report", str(report)])
@@ -48,6 +48,18 @@ def test_tiny_run_writes_verified_recording_and_report(tmp_path):
     assert data["behaviour_instances"] == len(data["behaviours"]) > 0
     assert 0.0 <= data["behaviour_success"] <= 1.0
     assert (tmp_path / "lib" / "library.npz").is_file()
+    for key, trained in data["library"]["trained_on"].items():
+        performed = [b for b in data["behaviours"] if f"{b['label']}/{b['shape']}" == key
+                     and b["start_state"] != b["end_state"]]
+        assert trained["instances"] == len(performed) > 0
+        assert trained["moving"] == sum(b["start_state"][1:] != b["end_state"][1:]
+                                        for b in performed)
+    assert any(layout["attempts"] for layout in data["generic_unseen"])
+    for layout in data["generic_unseen"]:
+        assert len(layout["attempts"]) == layout["instances"]
+        assert sum(a["reached"] for a in layout["attempts"]) == layout["reached"]
+        assert all(f"{a['label']}/{a['shape']}" in data["library"]["trained_on"]
+                   for a in layout["attempts"])
     paths = {c.entity_path for c in RrdReader(out).store().stream()}
     assert {"/behaviours/rollouts/0/image", "/behaviours/curves/0", "/behaviours/q/0",
             "/behaviours/library", "/behaviours/speedup"} <= paths
