@@ -12,7 +12,9 @@ expanded and learning iterations until reward 0 drop >= 2x on new seeds of clean
 its 30 iterations counts what it spent there, a lower bound on its cost; `library.new_layouts`
 has every layout. Read beside them: changing_* (instances whose end differs from their start),
 moving_* (those whose end moves an item, the only ones a STOP cannot reach) and
-generic_unseen_optimal (how often a generic policy stops in the instance's best state).
+generic_unseen_optimal (how often a generic policy stops in the instance's best state);
+`generic_unseen` lists every generic attempt, and `library.trained_on` counts each policy's
+training instances and those among them that move an item (a policy meets few of those).
 """
 
 from __future__ import annotations
@@ -47,7 +49,7 @@ def main() -> None:
             "changing_instances", "changing_success", "moving_instances", "moving_success",
             "generic_unseen_success", "generic_unseen_layouts", "generic_unseen_instance_success",
             "generic_unseen_optimal", "generic_unseen_moving_instances",
-            "generic_unseen_moving_success",
+            "generic_unseen_moving_success", "generic_unseen",
             "library_speedup", "library_iteration_speedup", "library", "per_behaviour", "wall_s")
     print(json.dumps({k: report[k] for k in keys}, indent=2))
 
