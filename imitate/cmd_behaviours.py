@@ -113,8 +113,8 @@ def report_of(outcome: BehaviourOutcome, wall_s: float) -> dict[str, Any]:
             "entries": [f"{e.label}/{e.shape}" for e in outcome.library.entries],
             "trained_on": {f"{e.label}/{e.shape}": {
                 "instances": e.n_instances,
-                "moving": sum(lb.instance.moves_items and lb.instance.changes_state
-                              for lb in outcome.learned if lb.instance.key == e.key)}
+                "moving": sum(lb.instance.moves_items for lb in outcome.learned
+                              if lb.instance.key == e.key)}
                 for e in outcome.library.entries},
             "new_layouts": [
                 {"seed": sp.seed, "nodes_without": sp.without.nodes,
