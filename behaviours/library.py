@@ -3,21 +3,31 @@
 A generic policy is one Q table per behaviour type, trained over instances from several
 layouts at once. Its state code is layout-independent, relative to a focus item:
 
+    goal     where the behaviour's item is to end, relative to where it is: there, missed (it
+             lies in a bin that is not its goal, beyond the pusher's reach), in a bin, or
+             goal - place clipped to [-2, 2];
     focus    the behaviour's item while it is on the floor, else the floor item nearest the cart;
-    code 0   no item left on the floor;
-    else     1 + (dc, db, target_in_bin, others, goal) in row-major order, with
+    code     goal (there or missed) when no item is left on the floor, else
+             N_GOALS + (dc, db, target_in_bin, others, goal) in row-major order, with
              dc = cart location - focus location, clipped to [-3, 3],
              db = focus location - its nearest goal bin (in location spacings), rounded and
                   clipped to [-4, 4] (the sign says on which side of the bin it lies),
              target_in_bin = the behaviour's item lies in a bin,
-             others = another item besides the focus is on the floor,
-             goal = where the behaviour's item is to end, relative to where it is: there (or
-                    beyond reach, in a bin), in a bin, or goal - place clipped to [-2, 2].
+             others = another item besides the focus is on the floor.
 The goal makes the policy goal-conditioned: one behaviour label covers ends that move the item
-and ends where only the cart moves, and without it the two share every code.
-Its actions are relative too: drive to the focus location + d for d in (-2, -1, 1, 2) (clipped
-to the floor), then the four pushes; STOP last. A library maps (behaviour label, item shape) to
-such a policy; it is saved as one .npz (Q, visits, JSON metadata), written atomically.
+and ends where only the cart moves, and without it the two share every code. Its actions are
+relative too: drive toward the focus location + d for d in (-2, -1, 1, 2) (clipped to the
+floor), stopping next to the first item on the way so that only a push moves an item, then the
+four pushes; STOP last.
+
+Each library entry, keyed by (behaviour label, item shape), holds two such tables learned on
+the same instances. `perform` is the policy above, faithful to one object's behaviour. `guide`
+orders correspond's search: its code does not tell missed from there, so every item's goal
+shares the value of an empty floor, and its moves are plain drives (the internal model's own
+actions, which push what is in the way). Where a task bins everything that shared value is what
+the search wants, and it is what makes a poor performer: a behaviour that leaves its item on the
+floor learns that binning it pays. The library is saved as one .npz (both tables, JSON
+metadata), written atomically.
 """
 
 from __future__ import annotations
@@ -44,13 +54,17 @@ from world.vocabulary import Behaviour
 
 MOVE_OFFSETS = (-2, -1, 1, 2)
 N_PUSHES = 4
+MIRRORED_PUSHES = (1, 0, 3, 2)  # push_left_1 <-> push_right_1, push_left_2 <-> push_right_2
 N_GENERIC_ACTIONS = len(MOVE_OFFSETS) + N_PUSHES
 DC_MAX, DB_MAX, GOAL_MAX = 3, 4, 2
-GOAL_THERE, GOAL_BIN = 0, 2 * GOAL_MAX + 1  # goal codes besides the offsets 1 .. 2 * GOAL_MAX
+GOAL_THERE, GOAL_MISSED = 0, 1
+GOAL_BIN = 2 * GOAL_MAX + 2  # goal codes besides the offsets 2 .. 2 * GOAL_MAX + 1
 N_GOALS = GOAL_BIN + 1
-N_CODES = 1 + (2 * DC_MAX + 1) * (2 * DB_MAX + 1) * 2 * 2 * N_GOALS
+SPOILED = N_GOALS  # the performer's code once another item has left its place
+N_CODES = N_GOALS + 1 + (2 * DC_MAX + 1) * (2 * DB_MAX + 1) * 2 * 2 * N_GOALS
+ROLES = ("perform", "guide")
 LIBRARY_FILE = "library.npz"
-LIBRARY_VERSION = 2
+LIBRARY_VERSION = 3
 
 
 @dataclass(frozen=True)
@@ -62,21 +76,39 @@ class GenericInstance:
     actions: np.ndarray  # (S, N_GENERIC_ACTIONS) int, each generic action as a model action
 
 
-def goal_code(place: int, goal: int, n_locations: int) -> int:
-    """Where an item at `place` is to end (`goal`, a place), relative to it (module docstring)."""
-    if place >= n_locations or place == goal:
+def goal_code(place: int, goal: int, n_locations: int, side: int = 1) -> int:
+    """Where an item at `place` is to end (`goal`, a place), relative to it (module docstring);
+    `side` -1 mirrors the offset."""
+    if place == goal:
         return GOAL_THERE
+    if place >= n_locations:
+        return GOAL_MISSED
     if goal >= n_locations:
         return GOAL_BIN
-    offset = int(np.clip(goal - place, -GOAL_MAX, GOAL_MAX))
-    return offset + GOAL_MAX + (offset < 0)
+    offset = int(np.clip(side * (goal - place), -GOAL_MAX, GOAL_MAX))
+    return offset + GOAL_MAX + 1 + (offset < 0)
+
+
+def short_of_items(cart: int, target: int, floor: list[int]) -> int:
+    """Where a drive from `cart` toward `target` stops: next to the first item on the way (at
+    `floor`), so that a performing policy's move never pushes."""
+    if target > cart:
+        return min([target] + [p - 1 for p in floor if cart < p <= target])
+    return max([target] + [p + 1 for p in floor if target <= p < cart])
 
 
 def relative_encoding(
-    spec: SceneSpec, model: InternalModel, item: int, goal: int
+    spec: SceneSpec, model: InternalModel, item: int, goal: int, start: int,
+    role: str = "perform",
 ) -> tuple[np.ndarray, np.ndarray]:
     """(codes (S,), actions (S, N_GENERIC_ACTIONS)) for a behaviour that takes `item` (spec
-    order) to the place `goal`."""
+    order) from the internal state `start` to the place `goal`, as the `role` table ("perform"
+    or "guide", which ignores `start`) sees it."""
+    if role not in ROLES:
+        raise ImitateError(f"role={role!r} is not one of {ROLES}")
+    perform = role == "perform"
+    others_of = [1 + i for i in range(model.states.shape[1] - 1) if i != item]
+    spoiled = (model.states[:, others_of] != model.states[start, others_of]).any(axis=1)
     n_loc = model.n_locations
     spacing = float(model.locations_x_m[1] - model.locations_x_m[0])
     bin_loc = (model.bin_x_m - model.locations_x_m[0]) / spacing
@@ -85,6 +117,7 @@ def relative_encoding(
     codes = np.zeros(len(states), dtype=np.int64)
     actions = np.empty((len(states), N_GENERIC_ACTIONS), dtype=np.int64)
     pushes = n_loc + np.arange(N_PUSHES)
+    mirrored_pushes = n_loc + np.array(MIRRORED_PUSHES)
     for s, (cart, *places) in enumerate(states.tolist()):
         floor = [i for i, p in enumerate(places) if p < n_loc]
         if item in floor:
@@ -94,18 +127,28 @@ def relative_encoding(
         else:
             focus = -1
         anchor = places[focus] if focus >= 0 else cart
-        moves = np.clip(anchor + np.array(MOVE_OFFSETS), 0, n_loc - 1)
-        actions[s] = np.concatenate([moves, pushes])
-        if focus < 0:
+        if focus >= 0:
+            to_bin = min((places[focus] - bin_loc[g] for g in goals[focus]), key=abs)
+        side = -1 if perform and focus >= 0 and to_bin < 0 else 1
+        moves = np.clip(anchor + side * np.array(MOVE_OFFSETS), 0, n_loc - 1)
+        if perform:
+            moves = [short_of_items(cart, int(t), [places[i] for i in floor]) for t in moves]
+        actions[s] = np.concatenate([moves, pushes if side > 0 else mirrored_pushes])
+        goal_s = goal_code(places[item], goal, n_loc, side)
+        if not perform and goal_s == GOAL_MISSED:
+            goal_s = GOAL_THERE
+        if perform and spoiled[s]:
+            codes[s] = SPOILED
             continue
-        dc = int(np.clip(cart - places[focus], -DC_MAX, DC_MAX))
-        offsets = [places[focus] - bin_loc[g] for g in goals[focus]]
-        db = int(np.clip(np.round(min(offsets, key=abs)), -DB_MAX, DB_MAX))
+        if focus < 0:
+            codes[s] = goal_s if perform else GOAL_THERE
+            continue
+        dc = int(np.clip(side * (cart - places[focus]), -DC_MAX, DC_MAX))
+        db = int(np.clip(np.round(side * to_bin), -DB_MAX, DB_MAX))
         in_bin = int(places[item] >= n_loc)
         others = int(len(floor) > 1)
         cell = (dc + DC_MAX) * (2 * DB_MAX + 1) + (db + DB_MAX)
-        codes[s] = 1 + ((cell * 2 + in_bin) * 2 + others) * N_GOALS + goal_code(
-            places[item], goal, n_loc)
+        codes[s] = SPOILED + 1 + ((cell * 2 + in_bin) * 2 + others) * N_GOALS + goal_s
     return codes, actions
 
 
@@ -134,11 +177,11 @@ def library_proposals(library: Library, spec: SceneSpec, model: InternalModel,
                       observed: DemonstrationModel) -> Proposals:
     """The library as correspond's search guide (`correspond.search.astar`): at node (s, j), for
     every item whose observed behaviour at slice j has a policy for its shape, that policy's
-    greedy action in s (none if it would STOP), with the goal the item is seen to reach
-    (`observed_goal`). None (no guidance) where no item's behaviour is in the library, or where
-    a policy never met s's code in training."""
+    `guide` table's greedy action in s (none if it would STOP), with the goal the item is seen
+    to reach (`observed_goal`). None (no guidance) where no item's behaviour is in the library,
+    or where a guide never met s's code in training."""
     track_of = match_items(spec, observed)
-    per_slice: list[list[tuple[LibraryEntry, np.ndarray, np.ndarray]]] = []
+    per_slice: list[list[tuple[Table, np.ndarray, np.ndarray]]] = []
     tables: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
     for j in range(observed.n_slices):
         known = []
@@ -149,8 +192,8 @@ def library_proposals(library: Library, spec: SceneSpec, model: InternalModel,
             if entry is not None:
                 key = (item, observed_goal(model, observed, int(track), j))
                 if key not in tables:
-                    tables[key] = relative_encoding(spec, model, *key)
-                known.append((entry, *tables[key]))
+                    tables[key] = relative_encoding(spec, model, *key, model.start, "guide")
+                known.append((entry.guide, *tables[key]))
         per_slice.append(known)
     memo: dict[tuple[int, int], list[int] | None] = {}
 
@@ -160,12 +203,12 @@ def library_proposals(library: Library, spec: SceneSpec, model: InternalModel,
                 memo[s, j] = None
             else:
                 chosen: list[int] | None = []
-                for entry, codes, actions in per_slice[j]:
+                for guide, codes, actions in per_slice[j]:
                     x = int(codes[s])
-                    if not entry.visits[x].any():
+                    if not guide.visits[x].any():
                         chosen = None
                         break
-                    a = greedy_action(entry.q[x], entry.visits[x])
+                    a = greedy_action(guide.q[x], guide.visits[x])
                     if a < N_GENERIC_ACTIONS:
                         chosen.append(int(actions[s, a]))
                 memo[s, j] = chosen
@@ -175,21 +218,45 @@ def library_proposals(library: Library, spec: SceneSpec, model: InternalModel,
 
 
 @dataclass(frozen=True)
+class Table:
+    """A learned generic Q table over the relative codes."""
+
+    q: np.ndarray  # (N_CODES, N_GENERIC_ACTIONS + 1)
+    visits: np.ndarray  # (N_CODES, N_GENERIC_ACTIONS + 1) int
+
+    @staticmethod
+    def of(result: SarsaResult) -> Table:
+        return Table(result.q, result.visits)
+
+    def as_result(self) -> SarsaResult:
+        empty = np.zeros(0)
+        return SarsaResult(self.q, self.visits, empty, empty)
+
+    def backed_off(self, general: Table, min_visits: int) -> Table:
+        """This table, with each code it met fewer than `min_visits` times read from `general`
+        where `general` met it more often."""
+        mine, theirs = self.visits.sum(axis=1), general.visits.sum(axis=1)
+        borrow = (mine < min_visits) & (theirs > mine)
+        return Table(np.where(borrow[:, None], general.q, self.q),
+                     np.where(borrow[:, None], general.visits, self.visits))
+
+    @property
+    def codes_visited(self) -> int:
+        return int(self.visits.any(axis=1).sum())
+
+
+@dataclass(frozen=True)
 class LibraryEntry:
     label: str  # behaviour label (world.vocabulary.Behaviour name)
     shape: str  # item shape, the object class the policy is for
-    q: np.ndarray  # (N_CODES, N_GENERIC_ACTIONS + 1)
-    visits: np.ndarray  # (N_CODES, N_GENERIC_ACTIONS + 1) int
+    perform: Table  # performs the behaviour (`relative_encoding` role "perform")
+    guide: Table  # orders correspond's search (role "guide")
     n_instances: int
     layouts: tuple[int, ...]  # seeds of the layouts it was trained on
 
     @property
     def key(self) -> tuple[str, str]:
         return (self.label, self.shape)
-
-    def as_result(self) -> SarsaResult:
-        empty = np.zeros(0)
-        return SarsaResult(self.q, self.visits, empty, empty)
 
 
 @dataclass(frozen=True)
@@ -200,13 +267,13 @@ class Library:
         return next((e for e in self.entries if e.key == (label, shape)), None)
 
     def as_markdown(self) -> str:
-        lines = ["| behaviour | shape | instances | layouts | codes visited |",
+        lines = ["| behaviour | shape | instances | layouts | codes visited (perform, guide) |",
                  "| --- | --- | --- | --- | --- |"]
         for e in self.entries:
-            seen = int(e.visits.any(axis=1).sum())
             layouts = ", ".join(str(s) for s in e.layouts)
             lines.append(
-                f"| {e.label} | {e.shape} | {e.n_instances} | {layouts} | {seen}/{N_CODES} |"
+                f"| {e.label} | {e.shape} | {e.n_instances} | {layouts} | "
+                f"{e.perform.codes_visited}, {e.guide.codes_visited} of {N_CODES} |"
             )
         return "\n".join(lines)
 
@@ -229,8 +296,10 @@ def save_library(library: Library, directory: Path) -> Path:
     }
     arrays = {"meta": np.array(json.dumps(meta, sort_keys=True))}
     for k, e in enumerate(library.entries):
-        arrays[f"q_{k}"] = e.q
-        arrays[f"visits_{k}"] = e.visits
+        for role in ROLES:
+            table = getattr(e, role)
+            arrays[f"{role}_q_{k}"] = table.q
+            arrays[f"{role}_visits_{k}"] = table.visits
     path = directory / LIBRARY_FILE
     fd, tmp = tempfile.mkstemp(dir=directory, prefix=".library-", suffix=".npz.tmp")
     try:
@@ -262,14 +331,18 @@ def load_library(directory: Path) -> Library:
             shape = (N_CODES, N_GENERIC_ACTIONS + 1)
             entries = []
             for k, m in enumerate(meta["entries"]):
-                q, visits = data[f"q_{k}"], data[f"visits_{k}"]
-                if q.shape != shape or visits.shape != shape:
-                    raise ImitateError(
-                        f"behaviour library {str(path)!r} entry {k} has Q of shape {q.shape}, "
-                        f"expected {shape}; {fix}"
-                    )
-                entries.append(LibraryEntry(str(m["label"]), str(m["shape"]), q, visits,
-                                            int(m["n_instances"]), tuple(m["layouts"])))
+                tables = {}
+                for role in ROLES:
+                    q, visits = data[f"{role}_q_{k}"], data[f"{role}_visits_{k}"]
+                    if q.shape != shape or visits.shape != shape:
+                        raise ImitateError(
+                            f"behaviour library {str(path)!r} entry {k} has a {role} Q of shape "
+                            f"{q.shape}, expected {shape}; {fix}"
+                        )
+                    tables[role] = Table(q, visits)
+                entries.append(LibraryEntry(str(m["label"]), str(m["shape"]), **tables,
+                                            n_instances=int(m["n_instances"]),
+                                            layouts=tuple(m["layouts"])))
     except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile, EOFError) as exc:
         if isinstance(exc, ImitateError):
             raise

@@ -37,6 +37,7 @@ from behaviours.library import (
     GenericInstance,
     Library,
     LibraryEntry,
+    Table,
     generic_problem,
     library_proposals,
     load_library,
@@ -80,6 +81,7 @@ class BehaviourConfig:
     guided_iterations: int = 5  # then the library is set aside
     sarsa: SarsaConfig = field(default_factory=SarsaConfig)
     generic_episodes: int = 20000
+    backoff_visits: int = 10  # a performer's code met fewer times is read from a pooled one
 
     def validate(self) -> BehaviourConfig:
         if not 1 <= self.n_objects <= 3:
@@ -93,6 +95,8 @@ class BehaviourConfig:
         if not 1 <= self.guided_iterations <= self.d_iterations:
             raise ImitateError(f"guided_iterations={self.guided_iterations} is outside "
                                f"[1, d_iterations={self.d_iterations}]")
+        if not 1 <= self.backoff_visits <= 1_000_000:
+            raise ImitateError(f"backoff_visits={self.backoff_visits} is outside [1, 1000000]")
         InternalModelConfig(n_locations=self.n_locations).validate()
         self.sarsa.validate()
         return self
@@ -283,37 +287,76 @@ def learn_distance(layouts: list[Layout], config: BehaviourConfig, seed: int) ->
     return learner
 
 
-def generic_instances(layouts: list[Layout], instances: list[BehaviourInstance]):
-    """Each instance with its layout's relative encoding toward the place its end state gives
-    its item (cached per layout, item and goal)."""
-    cache: dict[tuple[int, int, int], tuple[np.ndarray, np.ndarray]] = {}
+def items_stop_reward(model: InternalModel, inst: BehaviourInstance,
+                      margin: float) -> np.ndarray:
+    """(S,) what stopping pays a performer, for whom only the items count (the cart is the
+    means, as in `Attempt.reached`): the best stop reward among the states whose items lie
+    where s's do, and less, by `margin`, than the end's items earn unless s has those."""
+    items = model.states[:, 1:]
+    _, group = np.unique(items, axis=0, return_inverse=True)
+    group = group.reshape(-1)
+    best = np.full(group.max() + 1, -np.inf)
+    np.maximum.at(best, group, inst.stop_reward)
+    reward = best[group]
+    top = reward[inst.end]
+    at_end = (items == items[inst.end]).all(axis=1)
+    return np.where(at_end, top, np.minimum(reward, top - margin))
+
+
+def generic_instances(layouts: list[Layout], instances: list[BehaviourInstance],
+                      role: str, margin: float):
+    """Each instance with its layout's relative encoding (as the `role` table sees it) toward
+    the place its end state gives its item (cached per layout, item, goal and, for a performer,
+    start). A performer is paid for where the items end alone (`items_stop_reward`, `margin`
+    below the end's items elsewhere): its code does not say where the cart should stop."""
+    cache: dict[tuple[int, int, int, int], tuple[np.ndarray, np.ndarray]] = {}
     out = []
     for inst in instances:
         layout = layouts[inst.layout]
         goal = int(layout.model.states[inst.end, 1 + inst.item])
-        key = (inst.layout, inst.item, goal)
+        key = (inst.layout, inst.item, goal, inst.start if role == "perform" else -1)
         if key not in cache:
-            cache[key] = relative_encoding(layout.spec, layout.model, inst.item, goal)
+            cache[key] = relative_encoding(layout.spec, layout.model, inst.item, goal,
+                                           inst.start, role)
         codes, actions = cache[key]
+        reward = (items_stop_reward(layout.model, inst, margin) if role == "perform"
+                  else inst.stop_reward)
         out.append(GenericInstance(
-            Instance(layout.model.successors, inst.start, inst.stop_reward,
+            Instance(layout.model.successors, inst.start, reward,
                      own_states(layout.model, inst.start, inst.item)), codes, actions))
     return out
 
 
 def train_library(layouts: list[Layout], instances: list[BehaviourInstance],
                   config: BehaviourConfig, rng: np.random.Generator) -> Library:
-    """One generic policy per (label, shape). Q starts below every return: most codes are met
-    only a few times, and from an optimistic start an action tried once would look best."""
-    entries = []
-    for key in sorted({i.key for i in instances}):
-        group = [i for i in instances if i.key == key]
-        problem = generic_problem(generic_instances(layouts, group))
-        generic_config = replace(config.sarsa, episodes=config.generic_episodes, q_init=None)
-        result = sarsa(problem, generic_config, rng)
-        seeds = tuple(sorted({layouts[i.layout].seed for i in group}))
-        entries.append(LibraryEntry(key[0], key[1], result.q, result.visits, len(group), seeds))
-    return Library(tuple(entries))
+    """Two generic tables per (label, shape) (`behaviours.library`): every guide first, then
+    every performer, backed off where it met a code fewer than `backoff_visits` times to the
+    performer pooled over the item's shape, then over every instance (moving instances are
+    rare, and the code they start in is often met by another label's or shape's instances
+    only). Q starts below every return: most codes are met only a few times, and from an
+    optimistic start an action tried once would look best."""
+    keys = sorted({i.key for i in instances})
+    groups = {key: [i for i in instances if i.key == key] for key in keys}
+    generic_config = replace(config.sarsa, episodes=config.generic_episodes, q_init=None)
+
+    def table(group: list[BehaviourInstance], role: str) -> Table:
+        problem = generic_problem(generic_instances(layouts, group, role,
+                                                    config.sarsa.step_cost))
+        return Table.of(sarsa(problem, generic_config, rng))
+
+    guides = {key: table(groups[key], "guide") for key in keys}
+    own = {key: table(groups[key], "perform") for key in keys}
+    by_shape = {shape: table([i for i in instances if i.shape == shape], "perform")
+                for shape in sorted({i.shape for i in instances})}
+    pooled = table(instances, "perform")
+    return Library(tuple(
+        LibraryEntry(key[0], key[1],
+                     own[key].backed_off(by_shape[key[1]], config.backoff_visits)
+                     .backed_off(pooled, config.backoff_visits),
+                     guides[key], len(groups[key]),
+                     tuple(sorted({layouts[i.layout].seed for i in groups[key]})))
+        for key in keys
+    ))
 
 
 def test_generic(layouts: list[Layout], instances: list[BehaviourInstance], library: Library,
@@ -322,10 +365,12 @@ def test_generic(layouts: list[Layout], instances: list[BehaviourInstance], libr
     for k, layout in enumerate(layouts):
         mine = [i for i in instances if i.layout == k and library.get(*i.key)]
         attempts = []
-        for inst, g in zip(mine, generic_instances(layouts, mine), strict=True):
+        for inst, g in zip(mine, generic_instances(layouts, mine, "perform",
+                                                          config.sarsa.step_cost), strict=True):
             entry = library.get(*inst.key)
             attempts.append(execute_behaviour(layout, inst, generic_problem([g]),
-                                              entry.as_result(), config.sarsa.max_steps))
+                                              entry.perform.as_result(),
+                                              config.sarsa.max_steps))
         tests.append(GenericTest(layout.seed, tuple(mine), tuple(attempts)))
     return tuple(tests)
 

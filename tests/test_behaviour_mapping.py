@@ -8,21 +8,27 @@ import pytest
 
 from behaviours.library import (
     GOAL_BIN,
+    GOAL_MISSED,
     GOAL_THERE,
     N_CODES,
     N_GENERIC_ACTIONS,
+    N_GOALS,
+    SPOILED,
     Library,
     LibraryEntry,
+    Table,
     goal_code,
     library_proposals,
     observed_goal,
     relative_encoding,
+    short_of_items,
 )
 from behaviours.run import (
     BehaviourInstance,
     Imitation,
     Speedup,
     execute_behaviour,
+    items_stop_reward,
     own_states,
     own_stop_reward,
     speedup_ratios,
@@ -33,6 +39,7 @@ from correspond.features import match_items
 from correspond.internal_model import InternalModel
 from correspond.run import solvable_layouts
 from observe.segment import STATE_FEATURES
+from world.errors import ImitateError
 from world.vocabulary import Behaviour
 
 
@@ -66,6 +73,27 @@ def test_exploring_starts_train_where_the_demonstration_did_not_start():
     assert spread.visits[6].sum() > 0 and spread.visits[0].sum() == 0
 
 
+def test_a_performer_is_paid_for_the_items_alone():
+    model = small_model([[0, 1, 2], [3, 1, 2], [0, 5, 2], [3, 5, 2], [2, 4, 2]])
+    reward = np.array([-0.5, -0.2, -0.4, -0.1, -0.05])
+    inst = BehaviourInstance(0, 0, "ball", "rolling", 0, start=0, end=3, stop_reward=reward,
+                             moves_items=True)
+    paid = items_stop_reward(model, inst, margin=0.01)
+    assert paid[2] == paid[3] == -0.1, "the end's items earn the end's reward, the cart aside"
+    assert paid[0] == paid[1] == -0.2, "the best state with the same items"
+    assert paid[4] == pytest.approx(-0.11), "items D prefers to the end's stay below them"
+
+
+def test_a_table_backs_off_where_it_met_a_code_rarely():
+    own = Table(np.full((3, 2), 1.0), np.array([[0, 0], [3, 2], [20, 0]]))
+    general = Table(np.full((3, 2), 2.0), np.array([[1, 2], [9, 9], [30, 30]]))
+    mixed = own.backed_off(general, 10)
+    assert mixed.q[:, 0].tolist() == [2.0, 2.0, 1.0]
+    assert mixed.visits.tolist() == [[1, 2], [9, 9], [20, 0]]
+    never = Table(np.full((3, 2), 2.0), np.zeros((3, 2), dtype=int))
+    assert np.array_equal(own.backed_off(never, 10).q, own.q), "nothing better to read"
+
+
 @pytest.fixture(scope="module")
 def layout(tmp_path_factory):
     cache = tmp_path_factory.mktemp("models")
@@ -73,12 +101,54 @@ def layout(tmp_path_factory):
     return layouts[0]
 
 
-def entry_for(label: str, shape: str, best: int, visited: bool = True) -> LibraryEntry:
-    """A policy whose greedy action is `best` in every code (STOP if best == N_GENERIC_ACTIONS)."""
+@pytest.fixture(scope="module")
+def pair(tmp_path_factory):
+    """A layout with two items."""
+    cache = tmp_path_factory.mktemp("models")
+    layouts, _ = solvable_layouts("clean", 0, 1, 2, InternalModelConfig(n_locations=5), cache)
+    return layouts[0]
+
+
+def test_the_performer_reads_every_state_as_if_the_bin_lay_to_the_left(pair):
+    spec, model = pair.spec, pair.model
+    codes, actions = relative_encoding(spec, model, 0, model.n_locations, model.start)
+    n = model.n_locations
+    pushes = actions[:, 4:] - n
+    mirrored = (pushes == [1, 0, 3, 2]).all(axis=1)
+    assert ((pushes == [0, 1, 2, 3]).all(axis=1) | mirrored).all()
+    spacing = model.locations_x_m[1] - model.locations_x_m[0]
+    bin_loc = (model.bin_x_m - model.locations_x_m[0]) / spacing
+    own = model.states[:, 1] < n  # the item is on the floor, so it is the focus
+    place = model.states[own, 1]
+    to_bin = (place[:, None] - bin_loc[None, :])
+    nearest = to_bin[np.arange(len(place)), np.abs(to_bin).argmin(axis=1)]
+    assert (nearest < 0).any() and (nearest > 0).any(), "the item is met on both sides"
+    assert (mirrored[own] == (nearest < 0)).all()
+    left = actions[own][:, :4]
+    assert (left[nearest < 0][:, 0] >= left[nearest < 0][:, 3]).all(), (
+        "mirrored, the first drive aims right of the item")
+
+
+def test_the_performer_codes_alike_every_state_where_another_item_left_its_place(pair):
+    model = pair.model
+    codes, _ = relative_encoding(pair.spec, model, 0, model.n_locations, model.start)
+    moved = model.states[:, 2] != model.states[model.start, 2]
+    assert moved.any() and (codes[moved] == SPOILED).all() and (codes[~moved] != SPOILED).all()
+    guide, _ = relative_encoding(pair.spec, model, 0, model.n_locations, model.start, "guide")
+    assert (guide != SPOILED).all(), "the guide does not tell them apart"
+
+
+def table_for(best: int, visited: bool = True) -> Table:
+    """A table whose greedy action is `best` in every code (STOP if best == N_GENERIC_ACTIONS)."""
     q = np.zeros((N_CODES, N_GENERIC_ACTIONS + 1))
     q[:, best] = 1.0
-    visits = np.full(q.shape, int(visited))
-    return LibraryEntry(label, shape, q, visits, 1, (0,))
+    return Table(q, np.full(q.shape, int(visited)))
+
+
+def entry_for(label: str, shape: str, best: int, visited: bool = True) -> LibraryEntry:
+    """An entry whose guide takes `best` everywhere and whose performer always pushes left
+    first (action 4), so a test can tell which table the search reads."""
+    return LibraryEntry(label, shape, table_for(4), table_for(best, visited), 1, (0,))
 
 
 def test_library_proposes_its_policies_actions_where_it_knows_the_behaviour(layout):
@@ -86,7 +156,7 @@ def test_library_proposes_its_policies_actions_where_it_knows_the_behaviour(layo
     track = match_items(spec, observed)[0]
     label = Behaviour(int(observed.behaviour[0, track])).name
     shape = spec.objects[0].shape
-    _, actions = relative_encoding(spec, model, 0, goal=0)
+    _, actions = relative_encoding(spec, model, 0, 0, model.start, "guide")
     unknown = [j for j in range(observed.n_slices)
                if Behaviour(int(observed.behaviour[j, track])).name != label]
     push = library_proposals(Library((entry_for(label, shape, 5),)), spec, model, observed)
@@ -104,20 +174,63 @@ def test_library_proposes_its_policies_actions_where_it_knows_the_behaviour(layo
 def test_goal_code_says_where_the_item_is_to_end():
     n = 10
     assert goal_code(5, 5, n) == GOAL_THERE
-    assert goal_code(n, 3, n) == GOAL_THERE, "out of a bin there is nothing left to do"
+    assert goal_code(n + 1, n + 1, n) == GOAL_THERE
+    assert goal_code(n, 3, n) == GOAL_MISSED, "binned, an item meant for the floor is lost"
+    assert goal_code(n, n + 1, n) == GOAL_MISSED, "so is one in the other bin"
     assert goal_code(5, n + 1, n) == GOAL_BIN
     offsets = [goal_code(5, g, n) for g in (3, 4, 6, 7)]
-    assert len(set(offsets) | {GOAL_THERE, GOAL_BIN}) == 6, "each offset has its own code"
+    assert len(set(offsets) | {GOAL_THERE, GOAL_MISSED, GOAL_BIN}) == N_GOALS, (
+        "each offset has its own code")
     assert goal_code(5, 0, n) == goal_code(5, 3, n) and goal_code(5, 9, n) == goal_code(5, 7, n)
 
 
 def test_the_same_state_codes_apart_toward_different_goals(layout):
     spec, model = layout.spec, layout.model
-    there, _ = relative_encoding(spec, model, 0, goal=int(model.states[model.start, 1]))
-    into_bin, _ = relative_encoding(spec, model, 0, goal=model.n_locations)
+    there, _ = relative_encoding(spec, model, 0, int(model.states[model.start, 1]),
+                                 model.start)
+    into_bin, _ = relative_encoding(spec, model, 0, model.n_locations, model.start)
+    on_floor = model.states[:, 1] < model.n_locations
+    assert (there[on_floor] != into_bin[on_floor]).all()
+    assert (there[~on_floor] != into_bin[~on_floor]).all(), (
+        "binned, the item has reached the one goal and missed the other")
+
+
+def test_the_guide_codes_every_goal_alike_once_the_item_is_binned(layout):
+    spec, model = layout.spec, layout.model
+    there, _ = relative_encoding(spec, model, 0, int(model.states[model.start, 1]),
+                                 model.start, "guide")
+    into_bin, _ = relative_encoding(spec, model, 0, model.n_locations, model.start, "guide")
     on_floor = model.states[:, 1] < model.n_locations
     assert (there[on_floor] != into_bin[on_floor]).all()
     assert (there[~on_floor] == into_bin[~on_floor]).all(), "the item's goal no longer matters"
+    with pytest.raises(ImitateError, match="role='push'"):
+        relative_encoding(spec, model, 0, 0, model.start, "push")
+
+
+def test_a_performing_move_stops_next_to_the_first_item_on_the_way():
+    assert short_of_items(cart=1, target=6, floor=[4, 8]) == 3
+    assert short_of_items(cart=8, target=2, floor=[4, 5]) == 6
+    assert short_of_items(cart=1, target=3, floor=[4]) == 3, "nothing in the way"
+    assert short_of_items(cart=1, target=4, floor=[4]) == 3, "an item at the target is in the way"
+    assert short_of_items(cart=5, target=3, floor=[5]) == 3, "the cart's own place is not on the way"
+
+
+def test_the_guide_drives_into_items_and_the_performer_stops_short(pair):
+    spec, model = pair.spec, pair.model
+    n = model.n_locations
+
+    def crossings(moves: np.ndarray) -> int:
+        """Drives that meet an item on the floor on their way."""
+        count = 0
+        for (cart, *places), targets in zip(model.states.tolist(), moves.tolist(), strict=True):
+            floor = [p for p in places if p < n]
+            count += sum(any(min(cart, t) <= p <= max(cart, t) and p != cart for p in floor)
+                         for t in targets if t != cart)
+        return count
+
+    _, plain = relative_encoding(spec, model, 0, 0, model.start, "guide")
+    _, short = relative_encoding(spec, model, 0, 0, model.start, "perform")
+    assert crossings(plain[:, :4]) > 0 and crossings(short[:, :4]) == 0
 
 
 def test_observed_goal_is_the_bin_or_the_location_the_item_is_seen_at(layout):

@@ -9,6 +9,7 @@ from behaviours.library import (
     N_GENERIC_ACTIONS,
     Library,
     LibraryEntry,
+    Table,
     load_library,
     save_library,
 )
@@ -18,8 +19,9 @@ from world.errors import ImitateError
 def entry(label: str, shape: str, seed: int) -> LibraryEntry:
     rng = np.random.default_rng(seed)
     shape_q = (N_CODES, N_GENERIC_ACTIONS + 1)
-    return LibraryEntry(label, shape, rng.normal(size=shape_q),
-                        rng.integers(0, 3, size=shape_q), 4, (0, 1))
+    perform, guide = (Table(rng.normal(size=shape_q), rng.integers(0, 3, size=shape_q))
+                      for _ in range(2))
+    return LibraryEntry(label, shape, perform, guide, 4, (0, 1))
 
 
 def test_round_trip_keeps_policies(tmp_path):
@@ -28,7 +30,10 @@ def test_round_trip_keeps_policies(tmp_path):
     back = load_library(tmp_path / "lib")
     assert [e.key for e in back.entries] == [e.key for e in lib.entries]
     for a, b in zip(lib.entries, back.entries, strict=True):
-        assert np.array_equal(a.q, b.q) and np.array_equal(a.visits, b.visits)
+        for role in ("perform", "guide"):
+            mine, theirs = getattr(a, role), getattr(b, role)
+            assert np.array_equal(mine.q, theirs.q) and np.array_equal(mine.visits, theirs.visits)
+        assert not np.array_equal(b.perform.q, b.guide.q), "each table is kept as its own"
         assert a.layouts == b.layouts and a.n_instances == b.n_instances
     assert back.get("falling", "block") is not None and back.get("falling", "ball") is None
     assert [p.name for p in (tmp_path / "lib").iterdir()] == [LIBRARY_FILE]  # no temp left
@@ -46,7 +51,9 @@ def test_corrupt_library_is_a_clear_error(tmp_path):
 
 
 def test_wrong_shape_is_a_clear_error(tmp_path):
-    bad = LibraryEntry("carried", "ball", np.zeros((3, 3)), np.zeros((3, 3), dtype=int), 1, (0,))
+    good = entry("carried", "ball", 0).perform
+    bad = LibraryEntry("carried", "ball", good, Table(np.zeros((3, 3)), np.zeros((3, 3), dtype=int)),
+                       1, (0,))
     save_library(Library((bad,)), tmp_path)
-    with pytest.raises(ImitateError, match="shape"):
+    with pytest.raises(ImitateError, match="guide Q of shape"):
         load_library(tmp_path)
