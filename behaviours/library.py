@@ -1,33 +1,35 @@
 """Generic behaviour policies (thesis Fig. 6.4) and the library that keeps them on disk.
 
-A generic policy is one Q table per behaviour type, trained over instances from several
-layouts at once. Its state code is layout-independent, relative to a focus item:
+A generic policy is a Q table per behaviour type, trained over instances from several layouts
+at once. Its state code is layout-independent, relative to a focus item:
 
     goal     where the behaviour's item is to end, relative to where it is: there, missed (it
              lies in a bin that is not its goal, beyond the pusher's reach), in a bin, or
              goal - place clipped to [-2, 2];
     focus    the behaviour's item while it is on the floor, else the floor item nearest the cart;
     code     goal (there or missed) when no item is left on the floor, else
-             N_GOALS + (dc, db, target_in_bin, others, goal) in row-major order, with
+             SPOILED + 1 + (dc, db, target_in_bin, others, goal) in row-major order, with
              dc = cart location - focus location, clipped to [-3, 3],
              db = focus location - its nearest goal bin (in location spacings), rounded and
-                  clipped to [-4, 4] (the sign says on which side of the bin it lies),
+                  clipped to [-4, 4],
              target_in_bin = the behaviour's item lies in a bin,
              others = another item besides the focus is on the floor.
 The goal makes the policy goal-conditioned: one behaviour label covers ends that move the item
 and ends where only the cart moves, and without it the two share every code. Its actions are
 relative too: drive toward the focus location + d for d in (-2, -1, 1, 2) (clipped to the
-floor), stopping next to the first item on the way so that only a push moves an item, then the
-four pushes; STOP last.
+floor), then the four pushes; STOP last.
 
 Each library entry, keyed by (behaviour label, item shape), holds two such tables learned on
-the same instances. `perform` is the policy above, faithful to one object's behaviour. `guide`
-orders correspond's search: its code does not tell missed from there, so every item's goal
-shares the value of an empty floor, and its moves are plain drives (the internal model's own
-actions, which push what is in the way). Where a task bins everything that shared value is what
-the search wants, and it is what makes a poor performer: a behaviour that leaves its item on the
-floor learns that binning it pays. The library is saved as one .npz (both tables, JSON
-metadata), written atomically.
+the same instances (`relative_encoding`'s roles):
+- `perform` performs the behaviour. It reads every state mirrored so that the focus's bin lies
+  to its left (dc, db and the goal offset change sign, left and right swap in the actions), so
+  a push into a bin from either side is one experience; and every state where another item has
+  left its place is one code, SPOILED, whose value is the failure it is.
+- `guide` orders correspond's search. Its code does not tell missed from there nor mark spoiled
+  states, so every goal shares the value of an empty floor. Where a task bins everything that
+  shared value is what the search wants, and it is what makes a poor performer: a behaviour
+  that leaves its item on the floor learns that binning it pays.
+The library is saved as one .npz (both tables, JSON metadata), written atomically.
 """
 
 from __future__ import annotations
@@ -89,14 +91,6 @@ def goal_code(place: int, goal: int, n_locations: int, side: int = 1) -> int:
     return offset + GOAL_MAX + 1 + (offset < 0)
 
 
-def short_of_items(cart: int, target: int, floor: list[int]) -> int:
-    """Where a drive from `cart` toward `target` stops: next to the first item on the way (at
-    `floor`), so that a performing policy's move never pushes."""
-    if target > cart:
-        return min([target] + [p - 1 for p in floor if cart < p <= target])
-    return max([target] + [p + 1 for p in floor if target <= p < cart])
-
-
 def relative_encoding(
     spec: SceneSpec, model: InternalModel, item: int, goal: int, start: int,
     role: str = "perform",
@@ -131,8 +125,6 @@ def relative_encoding(
             to_bin = min((places[focus] - bin_loc[g] for g in goals[focus]), key=abs)
         side = -1 if perform and focus >= 0 and to_bin < 0 else 1
         moves = np.clip(anchor + side * np.array(MOVE_OFFSETS), 0, n_loc - 1)
-        if perform:
-            moves = [short_of_items(cart, int(t), [places[i] for i in floor]) for t in moves]
         actions[s] = np.concatenate([moves, pushes if side > 0 else mirrored_pushes])
         goal_s = goal_code(places[item], goal, n_loc, side)
         if not perform and goal_s == GOAL_MISSED:

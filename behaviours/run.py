@@ -14,13 +14,15 @@
    object's, the cart only its means.
 4. Generic policies per (label, shape) trained over the demonstration layouts on the instances
    that change the internal state (where the mapping says nothing changes there is nothing to
-   perform, and such instances would only teach STOP), tested on the same kind of instances in
-   unseen layouts; they form the library. Each policy is goal-conditioned: its code says where
-   the instance's end state puts the item (`behaviours.library`).
+   perform, and such instances would only teach STOP); they form the library. Each entry holds
+   two goal-conditioned tables (`behaviours.library`): a performer, paid for where the items
+   end (the cart is the means) and backed off to tables pooled over the shape and over every
+   instance where it met a code rarely, which is tested on the same kind of instances in unseen
+   layouts; and a guide.
 5. Library speedup on new layouts: learning D from scratch on each one's demonstration, with
-   the library guiding correspond's A* in the first `guided_iterations` (the action each
-   item's policy takes for the behaviour it shows at that slice, toward the place it is seen
-   at after it, costs a tenth of D) against without it.
+   the library's guides leading correspond's A* in the first `guided_iterations` (the action
+   each item's guide takes for the behaviour it shows at that slice, toward the place it is
+   seen at after it, costs a tenth of D) against without it.
 """
 
 from __future__ import annotations

@@ -6,9 +6,10 @@
 Targets: behaviour_success >= 0.9 over the instances in the demonstrations (reached: the
 settled items, run closed loop, read as the end state); generic policies succeed on >= 80% of
 the unseen layouts (every instance there that changes the internal state:
-generic_unseen_layouts counts the layouts with at least one); with the library, A* nodes
-expanded and learning iterations until reward 0 drop >= 2x on new seeds of clean
-(library_speedup, library_iteration_speedup). A new layout that learning never solves within
+generic_unseen_layouts counts the layouts with at least one; the entries' performers act
+there); with the library (its guides leading the search), A* nodes expanded and learning
+iterations until reward 0 drop >= 2x on new seeds of clean (library_speedup,
+library_iteration_speedup). A new layout that learning never solves within
 its 30 iterations counts what it spent there, a lower bound on its cost; `library.new_layouts`
 has every layout. Read beside them: changing_* (instances whose end differs from their start),
 moving_* (those whose end moves an item, the only ones a STOP cannot reach) and

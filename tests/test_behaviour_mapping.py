@@ -21,17 +21,19 @@ from behaviours.library import (
     library_proposals,
     observed_goal,
     relative_encoding,
-    short_of_items,
 )
 from behaviours.run import (
+    BehaviourConfig,
     BehaviourInstance,
     Imitation,
     Speedup,
+    behaviour_instances,
     execute_behaviour,
     items_stop_reward,
     own_states,
     own_stop_reward,
     speedup_ratios,
+    train_library,
 )
 from behaviours.sarsa import Instance, SarsaConfig, SarsaResult, concrete_problem, sarsa
 from correspond.config import InternalModelConfig
@@ -207,32 +209,6 @@ def test_the_guide_codes_every_goal_alike_once_the_item_is_binned(layout):
         relative_encoding(spec, model, 0, 0, model.start, "push")
 
 
-def test_a_performing_move_stops_next_to_the_first_item_on_the_way():
-    assert short_of_items(cart=1, target=6, floor=[4, 8]) == 3
-    assert short_of_items(cart=8, target=2, floor=[4, 5]) == 6
-    assert short_of_items(cart=1, target=3, floor=[4]) == 3, "nothing in the way"
-    assert short_of_items(cart=1, target=4, floor=[4]) == 3, "an item at the target is in the way"
-    assert short_of_items(cart=5, target=3, floor=[5]) == 3, "the cart's own place is not on the way"
-
-
-def test_the_guide_drives_into_items_and_the_performer_stops_short(pair):
-    spec, model = pair.spec, pair.model
-    n = model.n_locations
-
-    def crossings(moves: np.ndarray) -> int:
-        """Drives that meet an item on the floor on their way."""
-        count = 0
-        for (cart, *places), targets in zip(model.states.tolist(), moves.tolist(), strict=True):
-            floor = [p for p in places if p < n]
-            count += sum(any(min(cart, t) <= p <= max(cart, t) and p != cart for p in floor)
-                         for t in targets if t != cart)
-        return count
-
-    _, plain = relative_encoding(spec, model, 0, 0, model.start, "guide")
-    _, short = relative_encoding(spec, model, 0, 0, model.start, "perform")
-    assert crossings(plain[:, :4]) > 0 and crossings(short[:, :4]) == 0
-
-
 def test_observed_goal_is_the_bin_or_the_location_the_item_is_seen_at(layout):
     model, observed = layout.model, layout.observed
     track = int(match_items(layout.spec, observed)[0])
@@ -278,3 +254,18 @@ def test_an_instance_is_reached_when_the_items_are_where_its_end_has_them(layout
         problem = concrete_problem(Instance(model.successors, start, reward))
         tried = execute_behaviour(layout, inst, problem, stop_everywhere(model), 12)
         assert tried.run.actions == () and tried.reached is reached
+
+
+def test_the_same_seed_trains_the_same_library(layout):
+    cost = np.random.default_rng(0).random((layout.model.n_states, layout.observed.n_slices))
+    config = BehaviourConfig(generic_episodes=300, sarsa=SarsaConfig(episodes=300))
+    instances = [i for i in behaviour_instances(0, layout, cost, config.sarsa) if i.changes_state]
+    assert instances
+
+    def tables(seed: int) -> list[np.ndarray]:
+        library = train_library([layout], instances, config, np.random.default_rng(seed))
+        return [a for e in library.entries for t in (e.perform, e.guide) for a in (t.q, t.visits)]
+
+    same, again, other = tables(7), tables(7), tables(8)
+    assert all(np.array_equal(a, b) for a, b in zip(same, again, strict=True))
+    assert not all(np.array_equal(a, b) for a, b in zip(same, other, strict=True))

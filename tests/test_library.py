@@ -52,8 +52,8 @@ def test_corrupt_library_is_a_clear_error(tmp_path):
 
 def test_wrong_shape_is_a_clear_error(tmp_path):
     good = entry("carried", "ball", 0).perform
-    bad = LibraryEntry("carried", "ball", good, Table(np.zeros((3, 3)), np.zeros((3, 3), dtype=int)),
-                       1, (0,))
+    wrong = Table(np.zeros((3, 3)), np.zeros((3, 3), dtype=int))
+    bad = LibraryEntry("carried", "ball", good, wrong, 1, (0,))
     save_library(Library((bad,)), tmp_path)
     with pytest.raises(ImitateError, match="guide Q of shape"):
         load_library(tmp_path)
