@@ -293,16 +293,18 @@ def items_stop_reward(model: InternalModel, inst: BehaviourInstance,
                       margin: float) -> np.ndarray:
     """(S,) what stopping pays a performer, for whom only the items count (the cart is the
     means, as in `Attempt.reached`): the best stop reward among the states whose items lie
-    where s's do, and less, by `margin`, than the end's items earn unless s has those."""
+    where s's do, less what the end's items earn, so 0 there and at most -`margin` elsewhere.
+    Every episode ends in one STOP, so the shift leaves each instance's best policy as it was;
+    it makes the instances a generic table pools comparable (D's level differs between them,
+    and an action tried mostly in instances where D is high looked better than STOP)."""
     items = model.states[:, 1:]
     _, group = np.unique(items, axis=0, return_inverse=True)
     group = group.reshape(-1)
     best = np.full(group.max() + 1, -np.inf)
     np.maximum.at(best, group, inst.stop_reward)
-    reward = best[group]
-    top = reward[inst.end]
+    relative = best[group] - best[group[inst.end]]
     at_end = (items == items[inst.end]).all(axis=1)
-    return np.where(at_end, top, np.minimum(reward, top - margin))
+    return np.where(at_end, 0.0, np.minimum(relative, -margin))
 
 
 def generic_instances(layouts: list[Layout], instances: list[BehaviourInstance],

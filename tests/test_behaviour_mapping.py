@@ -81,9 +81,9 @@ def test_a_performer_is_paid_for_the_items_alone():
     inst = BehaviourInstance(0, 0, "ball", "rolling", 0, start=0, end=3, stop_reward=reward,
                              moves_items=True)
     paid = items_stop_reward(model, inst, margin=0.01)
-    assert paid[2] == paid[3] == -0.1, "the end's items earn the end's reward, the cart aside"
-    assert paid[0] == paid[1] == -0.2, "the best state with the same items"
-    assert paid[4] == pytest.approx(-0.11), "items D prefers to the end's stay below them"
+    assert paid[2] == paid[3] == 0.0, "the end's items earn the most, the cart aside"
+    assert paid[0] == paid[1] == pytest.approx(-0.1), "the best state with the same items"
+    assert paid[4] == pytest.approx(-0.01), "items D prefers to the end's stay below them"
 
 
 def test_a_table_backs_off_where_it_met_a_code_rarely():
