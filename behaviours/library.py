@@ -102,7 +102,7 @@ def relative_encoding(
         raise ImitateError(f"role={role!r} is not one of {ROLES}")
     perform = role == "perform"
     others_of = [1 + i for i in range(model.states.shape[1] - 1) if i != item]
-    spoiled = (model.states[:, others_of] != model.states[start, others_of]).any(axis=1)
+    spoiled = perform & (model.states[:, others_of] != model.states[start, others_of]).any(axis=1)
     n_loc = model.n_locations
     spacing = float(model.locations_x_m[1] - model.locations_x_m[0])
     bin_loc = (model.bin_x_m - model.locations_x_m[0]) / spacing
@@ -121,19 +121,15 @@ def relative_encoding(
         else:
             focus = -1
         anchor = places[focus] if focus >= 0 else cart
-        if focus >= 0:
-            to_bin = min((places[focus] - bin_loc[g] for g in goals[focus]), key=abs)
-        side = -1 if perform and focus >= 0 and to_bin < 0 else 1
+        to_bin = min((anchor - bin_loc[g] for g in goals[focus]), key=abs) if focus >= 0 else 0
+        side = -1 if perform and to_bin < 0 else 1
         moves = np.clip(anchor + side * np.array(MOVE_OFFSETS), 0, n_loc - 1)
         actions[s] = np.concatenate([moves, pushes if side > 0 else mirrored_pushes])
         goal_s = goal_code(places[item], goal, n_loc, side)
         if not perform and goal_s == GOAL_MISSED:
             goal_s = GOAL_THERE
-        if perform and spoiled[s]:
-            codes[s] = SPOILED
-            continue
-        if focus < 0:
-            codes[s] = goal_s if perform else GOAL_THERE
+        if spoiled[s] or focus < 0:
+            codes[s] = SPOILED if spoiled[s] else goal_s
             continue
         dc = int(np.clip(side * (cart - places[focus]), -DC_MAX, DC_MAX))
         db = int(np.clip(np.round(side * to_bin), -DB_MAX, DB_MAX))

@@ -313,18 +313,18 @@ def generic_instances(layouts: list[Layout], instances: list[BehaviourInstance],
     the place its end state gives its item (cached per layout, item, goal and, for a performer,
     start). A performer is paid for where the items end alone (`items_stop_reward`, `margin`
     below the end's items elsewhere): its code does not say where the cart should stop."""
+    perform = role == "perform"
     cache: dict[tuple[int, int, int, int], tuple[np.ndarray, np.ndarray]] = {}
     out = []
     for inst in instances:
         layout = layouts[inst.layout]
         goal = int(layout.model.states[inst.end, 1 + inst.item])
-        key = (inst.layout, inst.item, goal, inst.start if role == "perform" else -1)
+        key = (inst.layout, inst.item, goal, inst.start if perform else -1)
         if key not in cache:
             cache[key] = relative_encoding(layout.spec, layout.model, inst.item, goal,
                                            inst.start, role)
         codes, actions = cache[key]
-        reward = (items_stop_reward(layout.model, inst, margin) if role == "perform"
-                  else inst.stop_reward)
+        reward = items_stop_reward(layout.model, inst, margin) if perform else inst.stop_reward
         out.append(GenericInstance(
             Instance(layout.model.successors, inst.start, reward,
                      own_states(layout.model, inst.start, inst.item)), codes, actions))

@@ -98,16 +98,19 @@ def test_a_table_backs_off_where_it_met_a_code_rarely():
 
 @pytest.fixture(scope="module")
 def layout(tmp_path_factory):
-    cache = tmp_path_factory.mktemp("models")
-    layouts, _ = solvable_layouts("clean", 0, 1, 1, InternalModelConfig(n_locations=5), cache)
-    return layouts[0]
+    return first_layout(tmp_path_factory, n_objects=1)
 
 
 @pytest.fixture(scope="module")
 def pair(tmp_path_factory):
     """A layout with two items."""
+    return first_layout(tmp_path_factory, n_objects=2)
+
+
+def first_layout(tmp_path_factory, n_objects: int):
     cache = tmp_path_factory.mktemp("models")
-    layouts, _ = solvable_layouts("clean", 0, 1, 2, InternalModelConfig(n_locations=5), cache)
+    layouts, _ = solvable_layouts("clean", 0, 1, n_objects, InternalModelConfig(n_locations=5),
+                                  cache)
     return layouts[0]
 
 
