@@ -15,10 +15,10 @@
 4. Generic policies per (label, shape) trained over the demonstration layouts on the instances
    that change the internal state (where the mapping says nothing changes there is nothing to
    perform, and such instances would only teach STOP); they form the library. Each entry holds
-   two goal-conditioned tables (`behaviours.library`): a performer, paid for where the items
-   end (the cart is the means) and backed off to tables pooled over the shape and over every
-   instance where it met a code rarely, which is tested on the same kind of instances in unseen
-   layouts; and a guide.
+   two goal-conditioned tables (`behaviours.library`): a performer, paid for reaching the end's
+   items and nothing else (the test it is held to; the cart is the means), backed off to tables
+   pooled over the shape and over every instance where it met a code rarely, and tested on the
+   same kind of instances in unseen layouts; and a guide.
 5. Library speedup on new layouts: learning D from scratch on each one's demonstration, with
    the library's guides leading correspond's A* in the first `guided_iterations` (the action
    each item's guide takes for the behaviour it shows at that slice, toward the place it is
@@ -70,6 +70,7 @@ from world.vocabulary import Behaviour
 
 UNSEEN_SEED_OFFSET = 200_000
 NEW_SEED_OFFSET = 300_000
+MISSED_END = -1.0  # a performer's stop away from its end's items; below any max_steps of costs
 
 
 @dataclass(frozen=True)
@@ -289,30 +290,21 @@ def learn_distance(layouts: list[Layout], config: BehaviourConfig, seed: int) ->
     return learner
 
 
-def items_stop_reward(model: InternalModel, inst: BehaviourInstance,
-                      margin: float) -> np.ndarray:
-    """(S,) what stopping pays a performer, for whom only the items count (the cart is the
-    means, as in `Attempt.reached`): the best stop reward among the states whose items lie
-    where s's do, less what the end's items earn, so 0 there and at most -`margin` elsewhere.
-    Every episode ends in one STOP, so the shift leaves each instance's best policy as it was;
-    it makes the instances a generic table pools comparable (D's level differs between them,
-    and an action tried mostly in instances where D is high looked better than STOP)."""
+def items_stop_reward(model: InternalModel, inst: BehaviourInstance) -> np.ndarray:
+    """(S,) what stopping pays a performer: 0 where the items lie as the end's, `MISSED_END`
+    elsewhere, which is how its test judges it (`Attempt.reached`: the cart is the means). D
+    has chosen the end (`best_stop`); its values elsewhere are not paid, because they are on a
+    different scale in every layout and a generic table pools them: a code whose STOP paid
+    nearly the end's value in some instances taught the performer to stop short in others."""
     items = model.states[:, 1:]
-    _, group = np.unique(items, axis=0, return_inverse=True)
-    group = group.reshape(-1)
-    best = np.full(group.max() + 1, -np.inf)
-    np.maximum.at(best, group, inst.stop_reward)
-    relative = best[group] - best[group[inst.end]]
-    at_end = (items == items[inst.end]).all(axis=1)
-    return np.where(at_end, 0.0, np.minimum(relative, -margin))
+    return np.where((items == items[inst.end]).all(axis=1), 0.0, MISSED_END)
 
 
 def generic_instances(layouts: list[Layout], instances: list[BehaviourInstance],
-                      role: str, margin: float):
+                      role: str):
     """Each instance with its layout's relative encoding (as the `role` table sees it) toward
     the place its end state gives its item (cached per layout, item, goal and, for a performer,
-    start). A performer is paid for where the items end alone (`items_stop_reward`, `margin`
-    below the end's items elsewhere): its code does not say where the cart should stop."""
+    start). A performer is paid for reaching the end's items (`items_stop_reward`)."""
     perform = role == "perform"
     cache: dict[tuple[int, int, int, int], tuple[np.ndarray, np.ndarray]] = {}
     out = []
@@ -324,7 +316,7 @@ def generic_instances(layouts: list[Layout], instances: list[BehaviourInstance],
             cache[key] = relative_encoding(layout.spec, layout.model, inst.item, goal,
                                            inst.start, role)
         codes, actions = cache[key]
-        reward = items_stop_reward(layout.model, inst, margin) if perform else inst.stop_reward
+        reward = items_stop_reward(layout.model, inst) if perform else inst.stop_reward
         out.append(GenericInstance(
             Instance(layout.model.successors, inst.start, reward,
                      own_states(layout.model, inst.start, inst.item)), codes, actions))
@@ -344,8 +336,7 @@ def train_library(layouts: list[Layout], instances: list[BehaviourInstance],
     generic_config = replace(config.sarsa, episodes=config.generic_episodes, q_init=None)
 
     def table(group: list[BehaviourInstance], role: str) -> Table:
-        problem = generic_problem(generic_instances(layouts, group, role,
-                                                    config.sarsa.step_cost))
+        problem = generic_problem(generic_instances(layouts, group, role))
         return Table.of(sarsa(problem, generic_config, rng))
 
     guides = {key: table(groups[key], "guide") for key in keys}
@@ -369,8 +360,7 @@ def test_generic(layouts: list[Layout], instances: list[BehaviourInstance], libr
     for k, layout in enumerate(layouts):
         mine = [i for i in instances if i.layout == k and library.get(*i.key)]
         attempts = []
-        for inst, g in zip(mine, generic_instances(layouts, mine, "perform",
-                                                          config.sarsa.step_cost), strict=True):
+        for inst, g in zip(mine, generic_instances(layouts, mine, "perform"), strict=True):
             entry = library.get(*inst.key)
             attempts.append(execute_behaviour(layout, inst, generic_problem([g]),
                                               entry.perform.as_result(),

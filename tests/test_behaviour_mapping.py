@@ -3,6 +3,8 @@ the library as the search's guide, and the speedup arithmetic."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -23,6 +25,7 @@ from behaviours.library import (
     relative_encoding,
 )
 from behaviours.run import (
+    MISSED_END,
     BehaviourConfig,
     BehaviourInstance,
     Imitation,
@@ -75,15 +78,16 @@ def test_exploring_starts_train_where_the_demonstration_did_not_start():
     assert spread.visits[6].sum() > 0 and spread.visits[0].sum() == 0
 
 
-def test_a_performer_is_paid_for_the_items_alone():
+def test_a_performer_is_paid_for_reaching_the_ends_items_alone():
     model = small_model([[0, 1, 2], [3, 1, 2], [0, 5, 2], [3, 5, 2], [2, 4, 2]])
     reward = np.array([-0.5, -0.2, -0.4, -0.1, -0.05])
     inst = BehaviourInstance(0, 0, "ball", "rolling", 0, start=0, end=3, stop_reward=reward,
                              moves_items=True)
-    paid = items_stop_reward(model, inst, margin=0.01)
-    assert paid[2] == paid[3] == 0.0, "the end's items earn the most, the cart aside"
-    assert paid[0] == paid[1] == pytest.approx(-0.1), "the best state with the same items"
-    assert paid[4] == pytest.approx(-0.01), "items D prefers to the end's stay below them"
+    paid = items_stop_reward(model, inst)
+    assert paid[2] == paid[3] == 0.0, "the end's items, wherever the cart is"
+    assert paid[[0, 1, 4]].tolist() == [MISSED_END] * 3, "D's preference (state 4) is not paid"
+    scaled = replace(inst, stop_reward=10 * reward - 3)
+    assert np.array_equal(items_stop_reward(model, scaled), paid), "the same in every D scale"
 
 
 def test_a_table_backs_off_where_it_met_a_code_rarely():
