@@ -330,14 +330,18 @@ def train_library(layouts: list[Layout], instances: list[BehaviourInstance],
     performer pooled over the item's shape, then over every instance (moving instances are
     rare, and the code they start in is often met by another label's or shape's instances
     only). Q starts below every return: most codes are met only a few times, and from an
-    optimistic start an action tried once would look best."""
+    optimistic start an action tried once would look best. A performer tries each action of a
+    code once before it goes epsilon-greedy (`untried_first`): from below, the first action
+    tried kept the row, and cart-only instances were lost for a STOP never tried. The guides do
+    not: with it the seed 3 speedup fell from 3.7x to 1.3x."""
     keys = sorted({i.key for i in instances})
     groups = {key: [i for i in instances if i.key == key] for key in keys}
     generic_config = replace(config.sarsa, episodes=config.generic_episodes, q_init=None)
 
     def table(group: list[BehaviourInstance], role: str) -> Table:
         problem = generic_problem(generic_instances(layouts, group, role))
-        return Table.of(sarsa(problem, generic_config, rng))
+        return Table.of(sarsa(problem, replace(generic_config, untried_first=role == "perform"),
+                              rng))
 
     guides = {key: table(groups[key], "guide") for key in keys}
     own = {key: table(groups[key], "perform") for key in keys}

@@ -8,7 +8,10 @@ trained over several layouts (`behaviours.library`); `to_action` maps the policy
 instance's own action. An episode picks an instance (uniformly, seeded), starts at its start
 state and ends at STOP; at `max_steps` STOP is forced, so every episode is rewarded. Q starts at
 `q_init` (default 0, above every return since all rewards are <= 0, so the greedy choice tries
-untried actions; None starts it below every return). Q(terminal, .) = 0. Epsilon decays
+untried actions; None starts it below every return). From below, the first action tried in a
+row stays above the others, and a row met a few dozen times may keep it with its STOP never
+tried; `untried_first` makes the training choice take an untried action of the row, while it
+has one, before it goes epsilon-greedy. Q(terminal, .) = 0. Epsilon decays
 linearly from `epsilon` to `epsilon_final` over the episodes. By default the update is Expected
 SARSA (van Seijen et al., 2009): the target averages Q(x', .) over the epsilon-greedy policy
 instead of taking the sampled a''s value. It is still on-policy, with the same fixed point, and
@@ -40,6 +43,7 @@ class SarsaConfig:
     max_steps: int = 12
     q_init: float | None = 0.0  # None: pessimistic (below every return)
     expected: bool = True  # Expected SARSA target; False: the sampled next action's Q
+    untried_first: bool = False  # train: an action a row never took before epsilon-greedy
 
     def validate(self) -> SarsaConfig:
         if not 1 <= self.episodes <= 1_000_000:
@@ -103,8 +107,12 @@ class SarsaResult:
     stop_rewards: np.ndarray  # (episodes,) the reward earned at each episode's STOP
 
 
-def _choose(q_row: np.ndarray, epsilon: float, rng: np.random.Generator) -> int:
-    """Epsilon-greedy; ties among the best actions are broken at random."""
+def _choose(q_row: np.ndarray, untried: np.ndarray | None, epsilon: float,
+            rng: np.random.Generator) -> int:
+    """An action of `untried` (the row's actions never updated) at random if there is one,
+    else epsilon-greedy; ties among the best actions are broken at random."""
+    if untried is not None and len(untried):
+        return int(untried[rng.integers(len(untried))])
     if rng.random() < epsilon:
         return int(rng.integers(len(q_row)))
     best = np.flatnonzero(q_row == q_row.max())
@@ -124,6 +132,10 @@ def sarsa(problem: Problem, config: SarsaConfig, rng: np.random.Generator) -> Sa
         q0 = config.q_init
     q = np.full((problem.n_codes, problem.n_actions + 1), q0)
     visits = np.zeros(q.shape, dtype=np.int64)
+
+    def untried(x: int) -> np.ndarray | None:
+        return np.flatnonzero(visits[x] == 0) if config.untried_first else None
+
     stop = problem.stop
     returns = np.empty(config.episodes)
     stop_rewards = np.empty(config.episodes)
@@ -133,7 +145,7 @@ def sarsa(problem: Problem, config: SarsaConfig, rng: np.random.Generator) -> Sa
         eps = config.epsilon + (config.epsilon_final - config.epsilon) * episode / config.episodes
         s = inst.start if inst.starts is None else int(inst.starts[rng.integers(len(inst.starts))])
         x = problem.encode(i, s)
-        a = _choose(q[x], eps, rng)
+        a = _choose(q[x], untried(x), eps, rng)
         total = 0.0
         for t in range(config.max_steps + 1):
             if a == stop or t == config.max_steps:
@@ -147,7 +159,7 @@ def sarsa(problem: Problem, config: SarsaConfig, rng: np.random.Generator) -> Sa
             s2 = int(inst.successors[s, problem.to_action(i, s, a)])
             r = -config.step_cost
             x2 = problem.encode(i, s2)
-            a2 = _choose(q[x2], eps, rng)
+            a2 = _choose(q[x2], untried(x2), eps, rng)
             row = q[x2]
             ahead = eps * row.mean() + (1.0 - eps) * row.max() if config.expected else row[a2]
             q[x, a] += config.alpha * (r + config.gamma * ahead - q[x, a])

@@ -1,5 +1,7 @@
 """SARSA with STOP on hand-checkable MDPs."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -89,3 +91,21 @@ def test_a_pessimistic_start_does_not_favour_an_action_tried_once():
         assert result.visits[0].tolist() == [1, 3]
         picked[q_init] = greedy_action(result.q[0], result.visits[0])
     assert picked == {0.0: 0, None: 1}
+
+
+def test_untried_first_tries_every_action_of_a_row_before_it_goes_greedy():
+    """Below every return, the first action tried in a row stays above the others; without
+    trying the rest first, a greedy learner keeps it. Here STOP at the start pays 0 and every
+    move sinks into state 1 (-1): with no exploration at all, STOP must still be found."""
+    successors = np.ones((2, 4), dtype=np.int64)
+    reward = np.array([0.0, -1.0])
+    config = SarsaConfig(episodes=20, epsilon=0.0, epsilon_final=0.0, q_init=None,
+                         untried_first=True)
+    problem = concrete_problem(Instance(successors, 0, reward))
+    for seed in range(5):
+        result = sarsa(problem, config, np.random.default_rng(seed))
+        assert (result.visits[0] > 0).all(), "every action of the start's row was tried"
+        assert greedy_action(result.q[0], result.visits[0]) == problem.stop
+    locked = [sarsa(problem, replace(config, untried_first=False), np.random.default_rng(seed))
+              for seed in range(5)]
+    assert not any((r.visits[0] > 0).all() for r in locked), "without it, every row locks"
