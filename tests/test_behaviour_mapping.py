@@ -12,9 +12,11 @@ from behaviours.library import (
     GOAL_BIN,
     GOAL_MISSED,
     GOAL_THERE,
+    MIRRORED_PUSHES,
     N_CODES,
     N_GENERIC_ACTIONS,
     N_GOALS,
+    N_PUSHES,
     SPOILED,
     Library,
     LibraryEntry,
@@ -41,7 +43,7 @@ from behaviours.run import (
 from behaviours.sarsa import Instance, SarsaConfig, SarsaResult, concrete_problem, sarsa
 from correspond.config import InternalModelConfig
 from correspond.features import match_items
-from correspond.internal_model import InternalModel
+from correspond.internal_model import InternalModel, action_names
 from correspond.run import solvable_layouts
 from observe.segment import STATE_FEATURES
 from world.errors import ImitateError
@@ -116,6 +118,15 @@ def first_layout(tmp_path_factory, n_objects: int):
     layouts, _ = solvable_layouts("clean", 0, 1, n_objects, InternalModelConfig(n_locations=5),
                                   cache)
     return layouts[0]
+
+
+def test_mirrored_pushes_swap_left_and_right_of_the_internal_models_pushes():
+    n = 10
+    pushes = action_names(n)[n:]
+    assert len(pushes) == N_PUSHES
+    for k, m in enumerate(MIRRORED_PUSHES):
+        side, distance = pushes[k].split("_")[1:]
+        assert pushes[m] == f"push_{dict(left='right', right='left')[side]}_{distance}"
 
 
 def test_the_performer_reads_every_state_as_if_the_bin_lay_to_the_left(pair):
