@@ -91,6 +91,13 @@ def goal_code(place: int, goal: int, n_locations: int, side: int = 1) -> int:
     return offset + GOAL_MAX + 1 + (offset < 0)
 
 
+def own_states(model: InternalModel, start: int, item: int) -> np.ndarray:
+    """The states that differ from `start` only in the cart and `item`: where a behaviour of
+    that item can be under way."""
+    others = [1 + i for i in range(model.states.shape[1] - 1) if i != item]
+    return np.flatnonzero((model.states[:, others] == model.states[start, others]).all(axis=1))
+
+
 def relative_encoding(
     spec: SceneSpec, model: InternalModel, item: int, goal: int, start: int,
     role: str = "perform",
@@ -101,8 +108,8 @@ def relative_encoding(
     if role not in ROLES:
         raise ImitateError(f"role={role!r} is not one of {ROLES}")
     perform = role == "perform"
-    others_of = [1 + i for i in range(model.states.shape[1] - 1) if i != item]
-    spoiled = perform & (model.states[:, others_of] != model.states[start, others_of]).any(axis=1)
+    spoiled = np.full(model.n_states, perform)
+    spoiled[own_states(model, start, item)] = False
     n_loc = model.n_locations
     spacing = float(model.locations_x_m[1] - model.locations_x_m[0])
     bin_loc = (model.bin_x_m - model.locations_x_m[0]) / spacing

@@ -43,6 +43,7 @@ from behaviours.library import (
     generic_problem,
     library_proposals,
     load_library,
+    own_states,
     relative_encoding,
     save_library,
 )
@@ -176,13 +177,6 @@ def own_stop_reward(model: InternalModel, start: int, item: int, cost: np.ndarra
     moved[own_states(model, start, item)] = False
     reward[moved] = reward.min() - 1.0
     return reward
-
-
-def own_states(model: InternalModel, start: int, item: int) -> np.ndarray:
-    """The states that differ from `start` only in the cart and `item`: where a behaviour of
-    that item can be under way."""
-    others = [1 + i for i in range(model.states.shape[1] - 1) if i != item]
-    return np.flatnonzero((model.states[:, others] == model.states[start, others]).all(axis=1))
 
 
 def behaviour_instances(k: int, layout: Layout, cost: np.ndarray,

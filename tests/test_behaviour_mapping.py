@@ -134,8 +134,8 @@ def test_the_performer_reads_every_state_as_if_the_bin_lay_to_the_left(pair):
     codes, actions = relative_encoding(spec, model, 0, model.n_locations, model.start)
     n = model.n_locations
     pushes = actions[:, 4:] - n
-    mirrored = (pushes == [1, 0, 3, 2]).all(axis=1)
-    assert ((pushes == [0, 1, 2, 3]).all(axis=1) | mirrored).all()
+    mirrored = (pushes == MIRRORED_PUSHES).all(axis=1)
+    assert ((pushes == np.arange(N_PUSHES)).all(axis=1) | mirrored).all()
     spacing = model.locations_x_m[1] - model.locations_x_m[0]
     bin_loc = (model.bin_x_m - model.locations_x_m[0]) / spacing
     own = model.states[:, 1] < n  # the item is on the floor, so it is the focus
