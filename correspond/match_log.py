@@ -171,7 +171,9 @@ def log_match(rec: rr.RecordingStream, match: Match) -> None:
     policy = {"path": [list(n) for n in m.path], "actions": list(m.actions),
               "robot_actions": list(m.robot_actions),
               "robot_action_names": list(match.robot_action_names),
-              "cost": m.cost, "reward": match.reward}
+              # float32 D values summed: CPUs with other matmul kernels differ past the 7th
+              # digit, so the recording keeps six decimals and stays equal across machines
+              "cost": round(m.cost, 6), "reward": match.reward}
     rec.log(POLICY_PATH, rr.TextDocument(json.dumps(policy, indent=2)), static=True)
     rec.log(MAPPING_PATH, rr.TextDocument(mapping_markdown(model, m), media_type="text/markdown"),
             static=True)

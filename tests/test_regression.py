@@ -50,7 +50,7 @@ MOTA_FLOOR = 0.95
 POSITION_ERROR_CEILING_PX = 1.0
 FRAME_ACCURACY_FLOOR = 0.9
 CHANGEPOINT_F1_FLOOR = 0.75
-COST_RTOL = 1e-9  # path cost: the same float32 D values summed in the same order
+COST_RTOL = 1e-6  # path cost: float32 D values, whose matmul kernels round differently per CPU
 SIZE_BUDGET_BYTES = 5_000_000
 # One recording per bin task fills the budget; clear-left is proven by tests/test_tasks.py.
 RECORDED_TASKS = ("clean", "sort", "throw")

@@ -11,6 +11,7 @@ from world.camera import CameraModel
 from world.physics import Physics
 from world.render import Renderer, apply_effects
 from world.spec import SceneSpec
+from world.state import action_names, action_vector, state_names, state_vector
 from world.tasks import task_named
 from world.truth import Truth, TruthRecorder
 from world.visuals import Drift
@@ -64,6 +65,118 @@ class Episode:
         return why
 
 
+@dataclass(frozen=True)
+class Frame:
+    """One frame of an episode as it is produced, for writers that stream (a recording, a
+    dataset, a video) so that memory does not grow with the episode's length.
+
+    `action` is the command applied while the world moves from this frame to the next
+    (`world.state`'s convention; on the last frame, the command still in force). `reward` and
+    `success` are the task's for this frame's state; `done` marks the episode's last frame.
+    """
+
+    index: int
+    time_s: float
+    image: np.ndarray | None  # (H, W, 3) uint8 RGB, camera effects applied; None unrendered
+    mask: np.ndarray | None  # (H, W) uint8 instance ids; None unrendered
+    state: np.ndarray  # (S,) float64 observation.state, in world.state.state_names order
+    action: np.ndarray  # (A,) float64, in world.state.action_names order
+    label: np.ndarray  # (N,) int8 ground-truth world.vocabulary.Behaviour per object
+    bin_index: np.ndarray  # (N,) int8, -1 outside every bin
+    reward: float
+    success: bool
+    done: bool
+
+
+class EpisodeStream:
+    """Runs `script` (a generator that sets the agent's commands before each frame) to its end,
+    then lets the world settle (at most `SETTLE_LIMIT_S`), yielding each `Frame` as soon as its
+    action is known. One seed drives everything: the script, the camera noise and the visuals'
+    scenery and drift each get a child rng. Without `render` no frame is drawn: the physics and
+    the truth (its labels read the physics alone) are the same. `on_render` sees each frame's
+    rendering before camera effects and its mask (training data for a learned segmenter).
+
+    Iterate it once; afterwards `truth`, `success` and `timed_out` hold the outcome."""
+
+    def __init__(
+        self,
+        spec: SceneSpec,
+        agent: str | None,
+        script: Script,
+        seed: int,
+        max_duration_s: float = 60.0,
+        render: bool = True,
+        on_render: Callable[[np.ndarray, np.ndarray], None] | None = None,
+    ):
+        self.spec = spec.validate()
+        self.agent = agent
+        self.seed = seed
+        rng = np.random.default_rng(seed)
+        self._script_rng, self._camera_rng, visuals_rng = rng.spawn(3)
+        self._physics = Physics(self.spec, agent)
+        self._renderer = Renderer(self.spec, visuals_rng)
+        self._drift = Drift.draw(self.spec.visuals, visuals_rng)
+        self._script = script
+        self._render = render
+        self._on_render = on_render
+        self.max_frames = int(round(max_duration_s * self.spec.physics.frame_rate_hz))
+        self.camera: CameraModel = self._renderer.camera
+        self.state_names = state_names(self.spec, agent)
+        self.action_names = action_names(agent)
+        self.truth: Truth | None = None
+        self.success: bool | None = None
+        self.timed_out: bool | None = None
+
+    def __iter__(self) -> Iterator[Frame]:
+        if self.truth is not None:
+            raise RuntimeError("an EpisodeStream runs once; make a new one to run it again")
+        spec, physics = self.spec, self._physics
+        task = task_named(spec.task)
+        recorder = TruthRecorder(physics)
+        labels = recorder.rows["label"]
+        h, w = spec.camera.height_px, spec.camera.width_px
+        blank = np.zeros((h, w), dtype=np.uint8)
+        period_s = spec.physics.frame_period_s
+
+        def capture() -> dict:
+            t = len(labels)
+            image = mask = None
+            if self._render:
+                img, mask = self._renderer.render(physics)
+                if self._on_render is not None:
+                    self._on_render(img, mask)
+                gain, contrast = self._drift.at(t * period_s)
+                image = apply_effects(img, spec.camera, self._camera_rng, gain, contrast)
+            recorder.record(mask if self._render else blank)
+            x_m, bins = physics.xy_m[:, 0].copy(), recorder.rows["bin_index"][-1]
+            return dict(index=t, time_s=t * period_s, image=image, mask=mask,
+                        state=state_vector(physics), label=labels[-1], bin_index=bins,
+                        reward=task.reward(spec, x_m, bins),
+                        success=bool(task.success(spec, x_m, bins)))
+
+        pending = capture()
+        steps = self._script(physics, self._script_rng)
+        settle_frames = int(round(SETTLE_LIMIT_S * spec.physics.frame_rate_hz))
+        script_done, quiet_since = False, None
+        while len(labels) <= self.max_frames:
+            if not script_done:
+                script_done = next(steps, StopIteration) is StopIteration
+                if script_done:
+                    quiet_since = len(labels)
+            yield Frame(**pending, action=action_vector(physics), done=False)
+            physics.step_frame()
+            pending = capture()
+            if script_done:
+                settled = np.isin(labels[-1], (Behaviour.resting, Behaviour.in_bin)).all()
+                if settled or len(labels) - quiet_since >= settle_frames:
+                    break
+        self.truth = recorder.finish()
+        self.success = bool(task.success(spec, self.truth.xy_m[-1, :, 0],
+                                         self.truth.bin_index[-1]))
+        self.timed_out = not script_done
+        yield Frame(**pending, action=action_vector(physics), done=True)
+
+
 def run_episode(
     spec: SceneSpec,
     agent: str | None,
@@ -74,67 +187,30 @@ def run_episode(
     render: bool = True,
     on_render: Callable[[np.ndarray, np.ndarray], None] | None = None,
 ) -> Episode:
-    """Run `script` (a generator that sets the agent's commands before each frame) to its end,
-    then let the world settle (at most `SETTLE_LIMIT_S`). One seed drives everything: the
-    script, the camera noise and the visuals' scenery and drift each get a child rng. Without
-    `render` no frame is drawn: the physics and the truth (its labels read the physics alone)
-    are the same, for runs where only the outcome counts. `on_render` sees each frame's
-    rendering before camera effects and its mask (training data for a learned segmenter)."""
-    spec = spec.validate()
-    rng = np.random.default_rng(seed)
-    script_rng, camera_rng, visuals_rng = rng.spawn(3)
-    physics = Physics(spec, agent)
-    renderer = Renderer(spec, visuals_rng)
-    drift = Drift.draw(spec.visuals, visuals_rng)
-    recorder = TruthRecorder(physics)
-    max_frames = int(round(max_duration_s * spec.physics.frame_rate_hz))
-    h, w = spec.camera.height_px, spec.camera.width_px
+    """An `EpisodeStream` run to its end and held in memory as one `Episode` (for callers that
+    want every frame at once: tests, the Python API, perception)."""
+    stream = EpisodeStream(spec, agent, script, seed, max_duration_s, render, on_render)
+    h, w = stream.spec.camera.height_px, stream.spec.camera.width_px
     # Room for the longest episode, written in place: pages never written are never resident,
     # and the episode is not held twice as it would be by stacking a list of frames.
-    size = max_frames + 1 if render else 0
+    size = stream.max_frames + 1 if render else 0
     frames = np.empty((size, h, w, 3), dtype=np.uint8)
     masks = np.empty((size, h, w), dtype=np.uint8)
-    blank = np.zeros((h, w), dtype=np.uint8)
-    labels = recorder.rows["label"]
-
-    def capture() -> None:
-        t = len(labels)
+    n = 0
+    for frame in stream:
         if render:
-            img, masks[t] = renderer.render(physics)
-            if on_render is not None:
-                on_render(img, masks[t])
-            gain, contrast = drift.at(t * spec.physics.frame_period_s)
-            frames[t] = apply_effects(img, spec.camera, camera_rng, gain, contrast)
-        recorder.record(masks[t] if render else blank)
+            frames[frame.index], masks[frame.index] = frame.image, frame.mask
+        n = frame.index + 1
         if progress is not None:
-            progress(t + 1)
-
-    capture()
-    steps = script(physics, script_rng)
-    settle_frames = int(round(SETTLE_LIMIT_S * spec.physics.frame_rate_hz))
-    script_done, quiet_since = False, None
-    while len(labels) <= max_frames:
-        if not script_done:
-            script_done = next(steps, StopIteration) is StopIteration
-            if script_done:
-                quiet_since = len(labels)
-        physics.step_frame()
-        capture()
-        if script_done:
-            settled = np.isin(labels[-1], (Behaviour.resting, Behaviour.in_bin)).all()
-            if settled or len(labels) - quiet_since >= settle_frames:
-                break
-    truth = recorder.finish()
-    n = truth.n_frames if render else 0
+            progress(n)
     return Episode(
-        spec=spec,
+        spec=stream.spec,
         seed=seed,
         agent=agent or "none",
-        camera=renderer.camera,
+        camera=stream.camera,
         frames=frames[:n],
         masks=masks[:n],
-        truth=truth,
-        success=bool(task_named(spec.task).success(spec, truth.xy_m[-1, :, 0],
-                                                   truth.bin_index[-1])),
-        timed_out=not script_done,
+        truth=stream.truth,
+        success=stream.success,
+        timed_out=stream.timed_out,
     )
