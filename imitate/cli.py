@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import importlib.metadata
 import logging
 import os
 import sys
@@ -28,6 +29,7 @@ COMMANDS = (
     "imitate.cmd_train_perception",
 )
 INTERNAL_ERROR = 3
+DISTRIBUTION = "imitate-sandbox"
 
 
 class Parser(argparse.ArgumentParser):
@@ -37,11 +39,21 @@ class Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
+def version() -> str:
+    """The installed distribution's version (`unknown` when run from an uninstalled tree)."""
+    try:
+        return importlib.metadata.version(DISTRIBUTION)
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown"
+
+
 def build_parser() -> Parser:
     parser = Parser(
         prog="imitate",
         description="A perception-first sandbox for functional imitation.",
     )
+    parser.add_argument("--version", action="version", version=f"imitate {version()}",
+                        help="print the version and exit")
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMANDS:
         importlib.import_module(name).register(subparsers)

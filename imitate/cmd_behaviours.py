@@ -26,11 +26,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "pusher's actions with SARSA, run the policies in the physics, train generic policies "
         "over the layouts, save them as a library and measure how much it speeds up imitation.",
     )
-    p.add_argument("--task", choices=TASKS, required=True)
-    p.add_argument("--seed", type=int_in(0), required=True, metavar="N")
-    p.add_argument("--demos", type=int_in(1, 50), default=2, metavar="K")
+    p.add_argument("--task", choices=TASKS, required=True, help="task the hand demonstrates")
+    p.add_argument("--seed", type=int_in(0), required=True, metavar="N",
+                   help="seed for the layouts, their demonstrations, D and SARSA")
+    p.add_argument("--demos", type=int_in(1, 50), default=2, metavar="K",
+                   help="demonstrations (one layout each) whose behaviours are mapped (default 2; "
+                   "1 in learn)")
     p.add_argument("--objects", type=config_option("behaviours.run.BehaviourConfig", "n_objects"),
-                   default=2, metavar="N")
+                   default=2, metavar="N", help="items per layout (default 2; 3 in demo)")
     p.add_argument("--unseen", type=config_option("behaviours.run.BehaviourConfig", "n_unseen"),
                    default=10, metavar="K",
                    help="unseen layouts the generic policies are tested on (default 10)")
@@ -39,12 +42,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="new layouts the library's speedup is measured on (default 5)")
     p.add_argument("--episodes", type=config_option("behaviours.sarsa.SarsaConfig", "episodes"),
                    default=10000, metavar="E",
-                   help="SARSA episodes per behaviour instance (default 10000)")
+                   help="SARSA episodes per behaviour instance (default 10000; 2000 in run)")
     p.add_argument("--library", type=Path, required=True, metavar="DIR",
                    help="directory the behaviour library is written to (library.npz)")
     add_model_arguments(p)
-    p.add_argument("--out", type=output_path(".rrd"), required=True, metavar="OUT.rrd")
-    p.add_argument("--report", type=output_path(".json"), required=True, metavar="REPORT.json")
+    p.add_argument("--out", type=output_path(".rrd"), required=True, metavar="OUT.rrd",
+                   help="Rerun recording to write (policies, rewards, closed-loop runs)")
+    p.add_argument("--report", type=output_path(".json"), required=True, metavar="REPORT.json",
+                   help="JSON report to write (per-behaviour results, generic_unseen, library, "
+                   "library_speedup)")
     p.set_defaults(run=run)
 
 

@@ -50,7 +50,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int_in(0), required=True, metavar="N",
                    help="seed for the scene layout, the demonstrator and camera noise")
     p.add_argument("--objects", type=int_in(1, MAX_OBJECTS), default=None, metavar="K",
-                   help=f"number of objects in a generated scene (default {DEFAULT_OBJECTS})")
+                   help=f"number of objects in a generated scene (default {DEFAULT_OBJECTS}; 2 in "
+                   "learn, behaviours, run and model)")
     p.add_argument("--visuals", choices=VISUALS, default=None,
                    help="visual difficulty: camera noise and blur, lighting drift, textured "
                    "floor and background, distractors, a look-alike pair (hard); --noise and "
@@ -82,7 +83,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--iterations", type=config_option("correspond.config.LearnConfig",
                                                       "iterations"), default=None, metavar="M",
                    help="with --match: at most M learning iterations, stopping at the first with "
-                   f"reward 0 (default {DEFAULT_MATCH_ITERATIONS})")
+                   f"reward 0 (default {DEFAULT_MATCH_ITERATIONS}, as in run; 100 in learn)")
     add_model_arguments(p)
     add_perception_arguments(p)
     p.set_defaults(run=run)

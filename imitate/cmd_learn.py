@@ -27,19 +27,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "pusher's internal model by exploring in the physics, learn the distance function from "
         "rewards, and execute the learned policy.",
     )
-    p.add_argument("--task", choices=TASKS, required=True)
-    p.add_argument("--seed", type=int_in(0), required=True, metavar="N")
+    p.add_argument("--task", choices=TASKS, required=True, help="task the hand demonstrates")
+    p.add_argument("--seed", type=int_in(0), required=True, metavar="N",
+                   help="seed for the layouts, their demonstrations, exploration and D")
     p.add_argument("--demos", type=int_in(1, 50), default=1, metavar="K",
-                   help="demonstrations (one layout each) learned from together (default 1)")
+                   help="demonstrations (one layout each) learned from together (default 1; 2 in "
+                   "behaviours)")
     p.add_argument("--objects", type=int_in(1, MAX_ITEMS), default=None, metavar="N",
-                   help="items per layout (default 2)")
+                   help="items per layout (default 2, a preset sets its own; 3 in demo)")
     p.add_argument("--preset", choices=sorted(PRESETS), default=None,
                    help="a layout family (sets items and locations): thesis = the thesis's "
                    "scale, internal models of 13,000+ states")
     p.add_argument("--workers", type=int_in(1, MAX_WORKERS), default=1, metavar="W",
                    help="worker processes exploring the internal models (default 1)")
     p.add_argument("--iterations", type=config_option("correspond.config.LearnConfig",
-                                                      "iterations"), default=100, metavar="M")
+                                                      "iterations"), default=100, metavar="M",
+                   help="learning iterations, all of them run (default 100; 30 at most in run and "
+                   "demo --match, which stop once solved)")
     p.add_argument("--update", choices=UPDATES, default="thesis",
                    help="thesis (per-node targets) or margin (max-margin hinge)")
     p.add_argument("--trials", type=config_option("correspond.config.InternalModelConfig",
@@ -49,8 +53,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--transfer", type=int_in(0, 100), default=0, metavar="K",
                    help="also test the learned D on K unseen layouts, without training")
     add_model_arguments(p, locations_default=None)
-    p.add_argument("--out", type=output_path(".rrd"), required=True, metavar="OUT.rrd")
-    p.add_argument("--report", type=output_path(".json"), required=True, metavar="REPORT.json")
+    p.add_argument("--out", type=output_path(".rrd"), required=True, metavar="OUT.rrd",
+                   help="Rerun recording to write (search trees, rewards, executions)")
+    p.add_argument("--report", type=output_path(".json"), required=True, metavar="REPORT.json",
+                   help="JSON report to write (rewards per iteration, the final policy's "
+                   "result, skipped layouts)")
     p.set_defaults(run=run)
 
 

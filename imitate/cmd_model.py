@@ -31,10 +31,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "tasks), cache it, print its size, simulations and time, and re-simulate sampled "
         "(state, action) pairs directly to check the stored outcomes.",
     )
-    p.add_argument("--task", choices=TASKS, required=True)
-    p.add_argument("--seed", type=int_in(0), required=True, metavar="N")
+    p.add_argument("--task", choices=TASKS, required=True, help="task of the layout")
+    p.add_argument("--seed", type=int_in(0), required=True, metavar="N",
+                   help="seed of the layout (the same layout as demo --for-pusher)")
     p.add_argument("--objects", type=int_in(1, 6), default=None, metavar="K",
-                   help="items in the layout (default 2; a preset sets its own)")
+                   help="items in the layout (default 2, a preset sets its own; 3 in demo)")
     p.add_argument("--preset", choices=sorted(PRESETS), default=None,
                    help="a layout family: thesis = the thesis's scale (13,000+ states)")
     p.add_argument("--workers", type=int_in(1, MAX_WORKERS), default=1, metavar="W",
@@ -47,7 +48,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="re-simulate P random (state, action) pairs directly and count "
                    "mismatches with the stored model (default 0)")
     add_model_arguments(p, locations_default=None)
-    p.add_argument("--report", type=output_path(".json"), required=True, metavar="REPORT.json")
+    p.add_argument("--report", type=output_path(".json"), required=True, metavar="REPORT.json",
+                   help="JSON report to write (internal_states, simulations, seconds, "
+                   "mismatches, ...)")
     p.set_defaults(run=run)
 
 

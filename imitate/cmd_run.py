@@ -38,17 +38,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    metavar="N", help="seed (default 0)")
     p.add_argument("--objects", type=config_option("imitate.story.StoryConfig", "n_objects"),
                    default=2, metavar="N",
-                   help="items in the layout (default 2)")
+                   help="items in the layout (default 2; 3 in demo)")
     p.add_argument("--visuals", choices=VISUALS, default="clean",
                    help="visual difficulty of the demonstration's frames (default clean)")
     p.add_argument("--perception", choices=PERCEPTION, default="auto",
                    help="segmentation: classic, learned, or learned on noisy frames (auto)")
     p.add_argument("--iterations", type=config_option("correspond.config.LearnConfig",
                                                       "iterations"), default=30, metavar="M",
-                   help="learning iterations at most; stops after 3 solved in a row (default 30)")
+                   help="learning iterations at most; stops after 3 solved in a row (default 30; "
+                   "100 in learn)")
     p.add_argument("--episodes", type=config_option("behaviours.sarsa.SarsaConfig", "episodes"),
                    default=2000, metavar="E",
-                   help="SARSA episodes per observed behaviour (default 2000)")
+                   help="SARSA episodes per observed behaviour (default 2000; 10000 in behaviours)")
     add_model_arguments(p)
     p.add_argument("--out", type=output_path(".rrd"), default=Path(DEFAULT_OUT),
                    metavar="OUT.rrd", help=f"recording to write (default {DEFAULT_OUT})")

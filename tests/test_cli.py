@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import argparse
+import importlib.metadata
 import json
+import re
 from pathlib import Path
 
 import pytest
 from rerun.chunk import RrdReader
 
-from imitate.cli import main
+from imitate.cli import COMMANDS, build_parser, main
 from world.generate import generate_scene
 
 REPORT_KEYS = {"task", "seed", "frames", "duration_s", "success", "objects",
@@ -143,3 +146,52 @@ def test_bench_json_quick(capsys: pytest.CaptureFixture, tmp_path, monkeypatch):
 def test_no_subcommand_is_a_usage_error(capsys: pytest.CaptureFixture):
     code, _, err = run(capsys)
     assert code == 2 and "imitate: error:" in err
+
+
+def subcommand_parsers() -> dict[str, argparse.ArgumentParser]:
+    parser = build_parser()
+    (sub,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    return dict(sub.choices)
+
+
+def test_every_option_of_every_subcommand_has_help():
+    parsers = subcommand_parsers()
+    assert len(parsers) == len(COMMANDS)
+    missing = [f"{name} {action.option_strings or action.dest}"
+               for name, p in parsers.items() for action in p._actions
+               if not action.help or action.help == argparse.SUPPRESS]
+    assert missing == []
+
+
+PIPELINE = ("demo", "learn", "behaviours", "run", "model")  # options alike in name and meaning
+
+
+def stated_default(action: argparse.Action) -> str | None:
+    """The default an option's help states ("default X" up to a comma, semicolon or bracket)."""
+    found = re.search(r"default ([^;,)\s]+)", action.help or "")
+    return None if action.required or found is None else found.group(1)
+
+
+def test_help_names_defaults_that_differ_across_commands():
+    """An option whose default differs between subcommands names the others in its help."""
+    parsers = subcommand_parsers()
+    stated: dict[str, dict[str, tuple[str, str]]] = {}
+    for name in PIPELINE:
+        for action in parsers[name]._actions:
+            default = stated_default(action)
+            for option in action.option_strings if default is not None else ():
+                stated.setdefault(option, {})[name] = (default, action.help)
+    differing = {option: by_command for option, by_command in stated.items()
+                 if len({default for default, _ in by_command.values()}) > 1}
+    assert {"--iterations", "--demos", "--episodes", "--objects"} <= set(differing)
+    for option, by_command in differing.items():
+        for name, (default, help_text) in by_command.items():
+            others = [other for other, (d, _) in by_command.items() if d != default]
+            assert all(other in help_text for other in others), (
+                f"imitate {name} {option}: help does not say that {others} differ")
+
+
+def test_version(capsys: pytest.CaptureFixture):
+    code, stdout, _ = run(capsys, "--version")
+    assert code == 0
+    assert stdout.strip() == f"imitate {importlib.metadata.version('imitate-sandbox')}"
