@@ -227,7 +227,7 @@ def story_config_dict(story: Story) -> dict:
 
 
 def log_story(rec: rr.RecordingStream, story: Story) -> None:
-    """Every stage at its DESIGN.md paths: the demonstration's frames and truth, perception,
+    """Every stage at its docs/design.md paths: the demonstration's frames and truth, perception,
     the internal model, each learning iteration, the pusher's execution, the behaviours."""
     layout = story.layout
     rec.log(RUN_CONFIG_PATH, rr.TextDocument(json.dumps(story_config_dict(story), indent=2,

@@ -2,7 +2,7 @@
 
 Only rerun's own reader (`rerun.chunk.RrdReader`) touches the file. Frames come from the
 `camera/image` PNG blobs on the `frame` timeline; the scene from the `world/scene` text
-document; truth (when the recording has it) from the DESIGN.md paths `world/truth/objects/<name>`
+document; truth (when the recording has it) from the paths `world/truth/objects/<name>`
 (pixel points, logged only where at least a third of the object is visible) and
 `world/truth/behaviours/<name>` (a TextLog at each label change, text starting with the label).
 """

@@ -1,4 +1,4 @@
-"""Rerun logging of an observation at the DESIGN.md paths, the re-logging of a recording read
+"""Rerun logging of an observation at the docs/design.md paths, the re-logging of a recording read
 back (frames, scene, truth), and the blueprint of an observed recording.
 
 Every function is an observer: it takes an explicit `rr.RecordingStream` and only reads.
@@ -174,7 +174,7 @@ def scores_dict(scores: Scores) -> dict:
 def log_observation(rec: rr.RecordingStream, obs: Observation, scores: Scores | None = None,
                     alignment: DtwResult | None = None) -> None:
     """Detections, tracks with trails, fluents, behaviour segments, the demonstration model
-    (Table 4.1 style), the DTW alignment to truth and the scores, at the DESIGN.md paths."""
+    (Table 4.1 style), the DTW alignment to truth and the scores, at the docs/design.md paths."""
     _log_detections(rec, obs)
     _log_tracks(rec, obs)
     log_fluents(rec, obs.fluents)

@@ -1,5 +1,5 @@
 """Reading perception's outputs back from a recording: what `imitate demo --observe` or
-`imitate observe` logged at the DESIGN.md paths, so a regression test can compare a fresh run
+`imitate observe` logged at the docs/design.md paths, so a regression test can compare a fresh run
 of perception on the recorded frames with what was recorded.
 
 Only rerun's own reader (`rerun.chunk.RrdReader`) touches the file. Read back are

@@ -1,4 +1,4 @@
-"""Rerun logging of the fluent, segmentation, model and DTW stages at the DESIGN.md paths.
+"""Rerun logging of the fluent, segmentation, model and DTW stages at the docs/design.md paths.
 
 Every function is an observer: it takes an explicit `rr.RecordingStream` and only reads.
 """

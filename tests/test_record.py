@@ -1,4 +1,4 @@
-"""Rerun recordings of episodes: written atomically, valid, at the DESIGN.md paths, and
+"""Rerun recordings of episodes: written atomically, valid, at the docs/design.md paths, and
 deterministic under `rerun rrd compare`."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Rerun logging of an `Episode` at the DESIGN.md entity paths, and verified atomic `.rrd`
+"""Rerun logging of an `Episode` at the entity paths of docs/design.md, and verified atomic `.rrd`
 saving.
 
 Logging is an observer: `log_episode` takes an explicit `rr.RecordingStream` and only reads the
