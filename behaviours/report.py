@@ -46,6 +46,7 @@ def behaviours_report(outcome: BehaviourOutcome, wall_s: float) -> dict[str, Any
     return {
         "task": outcome.task,
         "seed": outcome.seed,
+        "objects": outcome.config.n_objects,
         "demos": [layout.seed for layout in outcome.layouts],
         "behaviour_instances": len(outcome.learned),
         "behaviour_success": fraction([lb.attempt.reached for lb in outcome.learned]),

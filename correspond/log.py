@@ -5,6 +5,9 @@ Paths: `correspond/internal_model/<k>` (GraphNodes + GraphEdges, subsampled when
 `correspond/mapping/<k>` (internal state -> observed index, a markdown table per iteration),
 `correspond/reward/{current,new}` and `correspond/nodes_expanded` (Scalars), all on the
 `iteration` timeline; `correspond/execution/<k>/image` the final pusher run's frames on `frame`.
+Static copies that every timeline shows (a viewer opens on `frame`, where the `iteration` data
+are out of sight): `correspond/final/rewards` (BarChart: exploitation's reward per iteration),
+`correspond/final/search/<k>` and `correspond/final/mapping/<k>` (the last iteration's).
 """
 
 from __future__ import annotations
@@ -32,6 +35,10 @@ REWARD_CURRENT_PATH = f"{REWARD_PATH}/current"
 REWARD_NEW_PATH = f"{REWARD_PATH}/new"
 NODES_EXPANDED_PATH = "correspond/nodes_expanded"
 EXECUTION_PATH = "correspond/execution"  # /<k>/image
+FINAL_PATH = "correspond/final"
+FINAL_REWARDS_PATH = f"{FINAL_PATH}/rewards"
+FINAL_SEARCH_PATH = f"{FINAL_PATH}/search"  # /<k>
+FINAL_MAPPING_PATH = f"{FINAL_PATH}/mapping"  # /<k>
 MAX_GRAPH_NODES = 400
 
 
@@ -79,23 +86,45 @@ def log_iteration(
     rec.log(REWARD_NEW_PATH, rr.Scalars(record.new_reward))
     rec.log(NODES_EXPANDED_PATH, rr.Scalars(record.nodes_expanded))
     for k, (result, model) in enumerate(zip(record.current, models, strict=True)):
-        nodes = list(dict.fromkeys([result.path[0]] + [c for _, c in result.tree]))
-        on_path = set(result.path)
-        nodes = [n for n in nodes if n in on_path] + [n for n in nodes if n not in on_path]
-        nodes = nodes[:LOGGED_TREE_NODES]
-        kept = set(nodes)
-        rec.log(f"{SEARCH_PATH}/{k}", rr.GraphNodes(
-            [f"{s}@{j}" for s, j in nodes],
-            labels=[f"{state_label(model, s)} @ {j}" for s, j in nodes],
-            colors=[(230, 80, 0) if n in on_path else (120, 120, 120) for n in nodes],
-        ))
-        rec.log(f"{SEARCH_PATH}/{k}", rr.GraphEdges(
-            [(f"{p[0]}@{p[1]}", f"{c[0]}@{c[1]}") for p, c in result.tree
-             if p in kept and c in kept],
-            graph_type="directed",
-        ))
+        for archetype in search_graph(model, result):
+            rec.log(f"{SEARCH_PATH}/{k}", archetype)
         rec.log(f"{STATE_MAPPING_PATH}/{k}",
                 rr.TextDocument(mapping_markdown(model, result), media_type="text/markdown"))
+
+
+def search_graph(model: InternalModel, result: SearchResult) -> tuple[rr.GraphNodes,
+                                                                       rr.GraphEdges]:
+    """The search tree as a graph: the path's nodes first (orange), then the rest (grey), at
+    most `LOGGED_TREE_NODES`."""
+    nodes = list(dict.fromkeys([result.path[0]] + [c for _, c in result.tree]))
+    on_path = set(result.path)
+    nodes = [n for n in nodes if n in on_path] + [n for n in nodes if n not in on_path]
+    nodes = nodes[:LOGGED_TREE_NODES]
+    kept = set(nodes)
+    return (
+        rr.GraphNodes([f"{s}@{j}" for s, j in nodes],
+                      labels=[f"{state_label(model, s)} @ {j}" for s, j in nodes],
+                      colors=[(230, 80, 0) if n in on_path else (120, 120, 120) for n in nodes]),
+        rr.GraphEdges([(f"{p[0]}@{p[1]}", f"{c[0]}@{c[1]}") for p, c in result.tree
+                       if p in kept and c in kept], graph_type="directed"),
+    )
+
+
+def log_final(rec: rr.RecordingStream, history: tuple[IterationRecord, ...] | list,
+              models: tuple[InternalModel, ...]) -> None:
+    """What learning ended with, static so that every timeline shows it: exploitation's reward
+    per iteration as a bar chart, and the last iteration's search trees and state mappings."""
+    if not history:
+        return
+    rec.log(FINAL_REWARDS_PATH, rr.BarChart([r.current_reward for r in history],
+                                            abscissa=[r.iteration for r in history]),
+            static=True)
+    for k, (result, model) in enumerate(zip(history[-1].current, models, strict=True)):
+        for archetype in search_graph(model, result):
+            rec.log(f"{FINAL_SEARCH_PATH}/{k}", archetype, static=True)
+        rec.log(f"{FINAL_MAPPING_PATH}/{k}",
+                rr.TextDocument(mapping_markdown(model, result), media_type="text/markdown"),
+                static=True)
 
 
 def log_execution(rec: rr.RecordingStream, k: int, execution: Execution) -> None:
@@ -127,8 +156,33 @@ def log_outcome(rec: rr.RecordingStream, outcome: LearnOutcome) -> None:
     log_reward_series(rec)
     for record in outcome.history:
         log_iteration(rec, record, models)
+    rec.reset_time()
+    log_final(rec, outcome.history, models)
     for k, execution in enumerate(outcome.final):
         log_execution(rec, k, execution)
+
+
+def reward_views() -> rrb.Tabs:
+    """The reward per iteration: as a bar chart any timeline shows, and as curves of both
+    policies on the `iteration` timeline."""
+    return rrb.Tabs(
+        rrb.BarChartView(name="reward per iteration", origin=f"/{FINAL_REWARDS_PATH}"),
+        rrb.TimeSeriesView(name="rewards (iteration timeline)", origin=f"/{REWARD_PATH}"),
+    )
+
+
+def search_views(k: int = 0, with_mapping: bool = False) -> rrb.Tabs:
+    """Layout k's search: the last iteration's tree (any timeline), the tree per iteration (on
+    `iteration`), the internal model, and optionally the last state mapping."""
+    views = [
+        rrb.GraphView(name="search tree (last iteration)", origin=f"/{FINAL_SEARCH_PATH}/{k}"),
+        rrb.GraphView(name="search tree (iteration timeline)", origin=f"/{SEARCH_PATH}/{k}"),
+        rrb.GraphView(name="internal model", origin=f"/{INTERNAL_MODEL_PATH}/{k}"),
+    ]
+    if with_mapping:
+        views.insert(1, rrb.TextDocumentView(name="state mapping (last iteration)",
+                                             origin=f"/{FINAL_MAPPING_PATH}/{k}"))
+    return rrb.Tabs(*views)
 
 
 def learn_blueprint() -> rrb.Blueprint:
@@ -136,13 +190,13 @@ def learn_blueprint() -> rrb.Blueprint:
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
-                rrb.TimeSeriesView(name="reward", origin=f"/{REWARD_PATH}"),
+                reward_views(),
                 rrb.Spatial2DView(name="pusher execution", origin=f"/{EXECUTION_PATH}/0"),
             ),
             rrb.Vertical(
-                rrb.GraphView(name="search tree", origin=f"/{SEARCH_PATH}/0"),
-                rrb.TextDocumentView(name="state mapping", origin=f"/{STATE_MAPPING_PATH}/0"),
-                rrb.GraphView(name="internal model", origin=f"/{INTERNAL_MODEL_PATH}/0"),
+                search_views(),
+                rrb.TextDocumentView(name="state mapping (last iteration)",
+                                     origin=f"/{FINAL_MAPPING_PATH}/0"),
             ),
         ),
         collapse_panels=True,

@@ -14,6 +14,7 @@ def learn_report(outcome: LearnOutcome, task: str, seed: int, wall_s: float) -> 
     report: dict[str, Any] = {
         "task": task,
         "seed": seed,
+        "objects": len(outcome.layouts[0].spec.objects),
         "update": outcome.learner.config.update,
         "demos": [layout.seed for layout in outcome.layouts],
         "skipped_unsolvable_seeds": list(outcome.skipped_seeds),

@@ -12,7 +12,7 @@ from rich.markup import escape
 
 from correspond.config import default_cache_dir
 from imitate.args import add_model_arguments, config_option, int_in, output_path
-from imitate.summary import print_rows
+from imitate.summary import print_rows, versioned
 from world.errors import ImitateError
 from world.files import AtomicFiles, check_writable, same_path
 from world.tasks import TASKS
@@ -90,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
         write_recording(args.out, behaviours_recording_id(args.task, args.seed, args.demos),
                         f"behaviours {args.task} seed {args.seed}", behaviours_blueprint(),
                         lambda rec: log_outcome(rec, outcome, report), files)
-        files.write_json(args.report, report)
+        files.write_json(args.report, versioned("behaviours", report))
     keys = ("behaviour_instances", "behaviour_success", "moving_success",
             "generic_unseen_success", "library_speedup", "library_iteration_speedup")
     rows = [(key, f"{report[key]:.3f}" if isinstance(report[key], float) else str(report[key]))

@@ -20,7 +20,7 @@ from imitate.args import (
     int_in,
     output_path,
 )
-from imitate.summary import print_rows, progress_bar
+from imitate.summary import print_rows, progress_bar, versioned
 from world.demonstrator import run_demonstration
 from world.episode import Episode
 from world.errors import ImitateError, TaskFailed
@@ -137,7 +137,7 @@ def report_of(episode: Episode, out: str, wall_s: float) -> dict[str, Any]:
         "objects": len(episode.spec.objects),
         "items": [
             {"name": o.name, "shape": o.shape, "colour": o.colour,
-             "final_bin": (episode.spec.bins[b].name if (b := int(bi)) >= 0 else None)}
+             "final_bin": (episode.spec.bins[b].colour if (b := int(bi)) >= 0 else None)}
             for o, bi in zip(episode.spec.objects, episode.truth.bin_index[-1], strict=True)
         ],
         "collisions": len(episode.truth.events),
@@ -155,9 +155,8 @@ def observe_episode(episode: Episode, out: Path,
     recording (with the other `files`, when given); returns the observe report keys and the
     match."""
     from correspond.match_log import log_match, match_layout
-    from imitate.cmd_observe import observe_report
     from observe.io import recorded_truth
-    from observe.log import log_observation, observe_blueprint
+    from observe.log import log_observation, observe_blueprint, observe_report
     from observe.pipeline import observe_frames, score, truth_alignment
 
     obs = observe_frames(episode.frames, episode.camera, episode.frame_period_s, perception,
@@ -232,7 +231,7 @@ def run(args: argparse.Namespace) -> int:
 
             report["match"] = match_report(match)
         if args.report is not None:
-            files.write_json(args.report, report)
+            files.write_json(args.report, versioned("demo", report))
     print_summary(report, args.report)
     if not episode.success:
         raise TaskFailed(f"the hand did not finish the {spec.task} task: {episode.failure()} "

@@ -11,7 +11,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsed
 from correspond.config import MAX_ITEMS, UPDATES, LearnConfig, default_cache_dir
 from correspond.presets import PRESETS, layout_family, preset_named
 from imitate.args import add_model_arguments, config_option, int_in, output_path
-from imitate.summary import print_rows, progress_bar
+from imitate.summary import print_rows, progress_bar, versioned
 from world.engine import MAX_WORKERS, Engine, EngineConfig
 from world.errors import ImitateError, TaskFailed
 from world.files import AtomicFiles, check_writable, same_path
@@ -106,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
             files,
         )
         report = learn_report(outcome, args.task, args.seed, time.perf_counter() - start)
-        files.write_json(args.report, report)
+        files.write_json(args.report, versioned("learn", report))
     rows = [
         ("layouts", f"{len(outcome.layouts)} (unsolvable, skipped: "
                     f"{report['skipped_unsolvable_seeds']})"),

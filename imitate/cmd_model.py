@@ -15,7 +15,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsed
 from correspond.config import default_cache_dir
 from correspond.presets import PRESETS, layout_of
 from imitate.args import add_model_arguments, int_in, output_path
-from imitate.summary import print_rows, progress_bar
+from imitate.summary import print_rows, progress_bar, versioned
 from world.engine import ENGINES, MAX_WORKERS, Engine, EngineConfig
 from world.errors import TaskFailed
 from world.files import check_writable, write_json_atomic
@@ -107,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
             for s, a, x, y in (check.mismatches[:10] if args.verify else ())
         ],
     }
-    write_json_atomic(args.report, report)
+    write_json_atomic(args.report, versioned("model", report))
     rows = [
         ("internal states", f"{model.n_states:,} x {len(model.action_names)} actions"),
         ("simulations", f"{model.simulations:,}" + ("" if built else " (loaded from cache)")),

@@ -13,7 +13,7 @@ from rich.markup import escape
 from rich.progress import SpinnerColumn, TextColumn, TimeElapsedColumn
 
 from imitate.args import add_perception_arguments, check_perception_arguments, output_path
-from imitate.summary import print_rows, progress_bar
+from imitate.summary import print_rows, progress_bar, versioned
 from world.errors import ImitateError
 from world.files import AtomicFiles, check_writable, same_path
 from world.record import write_recording
@@ -59,30 +59,6 @@ def score_truth(obs: Observation, truth: RecordedTruth | None) -> Scores | None:
     return score(obs, truth.xy_px, truth.labels if truth.has_labels else None)
 
 
-def observe_report(obs: Observation, scores: Scores | None) -> dict[str, Any]:
-    """The report keys of an observation: speed (perception only), scores, model, objects."""
-    from observe.log import scores_dict
-    tracks = obs.tracks
-    report: dict[str, Any] = {
-        "frames": obs.n_frames,
-        "perception": obs.perception,
-        "frames_per_second": round(obs.n_frames / max(obs.seconds, 1e-9), 1),
-        "stage_seconds": {k: round(v, 4) for k, v in obs.stage_seconds.items()},
-        "observe_seconds": round(obs.seconds, 4),
-        "demonstration_states": obs.model.n_slices,
-        "objects": [
-            {"track_id": int(tid), "colour": tracks.colour[k], "shape": tracks.shape[k],
-             "frames_seen": int(tracks.visible[:, k].sum()),
-             "final_bin": (tracks.bins[b].colour if (b := int(tracks.in_bin[-1, k])) >= 0
-                           else None)}
-            for k, tid in enumerate(tracks.track_ids)
-        ],
-    }
-    if scores is not None:
-        report.update(scores_dict(scores))
-    return report
-
-
 def observe_recorded(recorded: RecordedEpisode, out: Path, perception: str = "auto",
                      weights: Path | None = None, files: AtomicFiles | None = None
                      ) -> tuple[Observation, Scores | None]:
@@ -107,6 +83,7 @@ def observe_recorded(recorded: RecordedEpisode, out: Path, perception: str = "au
 
 def run(args: argparse.Namespace) -> int:
     from observe.io import read_recording
+    from observe.log import observe_report
     if args.report is not None and same_path(args.report, args.out):
         raise ImitateError("--report and --out name the same file; give two paths")
     if same_path(args.input, args.out):
@@ -121,30 +98,32 @@ def run(args: argparse.Namespace) -> int:
         bar.update(job, description="perceive and write recording")
         obs, scores = observe_recorded(recorded, args.out, args.perception, args.weights,
                                        files)
-        report = {"input": str(args.input), **observe_report(obs, scores), "out": str(args.out)}
+        report = {"input": str(args.input), "observe": observe_report(obs, scores),
+                  "out": str(args.out)}
         if args.report is not None:
-            files.write_json(args.report, report)
+            files.write_json(args.report, versioned("observe", report))
     print_summary(report, args.report)
     return 0
 
 
 def print_summary(report: dict[str, Any], report_path: Path | None) -> None:
     """A few `key: value` lines; paths are never wrapped or cut, so they can be copied."""
+    seen = report["observe"]
     rows = [
-        ("frames", str(report["frames"])),
-        ("speed", f"{report['frames_per_second']:.0f} frames/s ({report['perception']} "
+        ("frames", str(seen["frames"])),
+        ("speed", f"{seen['frames_per_second']:.0f} frames/s ({seen['perception']} "
                   "perception, file I/O aside)"),
         ("tracks", ", ".join(f"{o['track_id']} {o['colour']} {o['shape']}"
-                             for o in report["objects"]) or "none"),
-        ("demonstration", f"{report['demonstration_states']} time slices"),
+                             for o in seen["objects"]) or "none"),
+        ("demonstration", f"{seen['demonstration_states']} time slices"),
     ]
-    if "tracking" in report:
-        t = report["tracking"]
+    if "tracking" in seen:
+        t = seen["tracking"]
         rows.append(("tracking", f"MOTA {t['mota']:.3f}, IDF1 {t['idf1']:.3f}, "
                                  f"{t['id_switches']} ID switches, "
                                  f"{t['position_error_px']:.2f} px error"))
-    if "segmentation" in report:
-        s = report["segmentation"]
+    if "segmentation" in seen:
+        s = seen["segmentation"]
         rows.append(("segmentation", f"frame accuracy {s['frame_accuracy']:.3f}, "
                                      f"change-point F1 {s['changepoint_f1']:.3f}"))
     rows += [("recording", escape(report["out"])),

@@ -15,7 +15,7 @@ from rich.table import Table
 
 from correspond.config import default_cache_dir
 from imitate.args import add_model_arguments, config_option, output_path
-from imitate.summary import progress_bar
+from imitate.summary import progress_bar, versioned
 from observe.records import PERCEPTION
 from world.errors import ImitateError, TaskFailed
 from world.files import AtomicFiles, check_writable, same_path
@@ -65,7 +65,7 @@ def summary_table(report: dict[str, Any]) -> Table:
                        f"{'succeeded' if report['demonstration']['success'] else 'failed'}",
         "observe": f"{report['observe']['tracks']} tracks, "
                    f"{report['observe']['demonstration_states']} time slices, MOTA "
-                   f"{report['observe']['scores']['tracking']['mota']}",
+                   f"{report['observe']['tracking']['mota']}",
         "model": f"{report['internal_states']} internal states",
         "learn": f"{report['iterations']} iterations, first reward 0 at "
                  f"{report['first_zero_iteration']}",
@@ -143,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
         record_s = time.perf_counter() - record_start
         report = story_report(story, record_s, args.out, time.perf_counter() - start)
         if args.report is not None:
-            files.write_json(args.report, report)
+            files.write_json(args.report, versioned("run", report))
     console = Console(soft_wrap=True)
     console.print(summary_table(report))
     if story.success:

@@ -28,18 +28,18 @@ from correspond.config import MAX_ITEMS, InternalModelConfig, LearnConfig
 from correspond.learn import IterationRecord, Learner, learn
 from correspond.log import (
     EXECUTION_PATH,
-    INTERNAL_MODEL_PATH,
-    REWARD_PATH,
-    SEARCH_PATH,
-    STATE_MAPPING_PATH,
+    FINAL_MAPPING_PATH,
     log_execution,
+    log_final,
     log_internal_model,
     log_iteration,
     log_reward_series,
+    reward_views,
+    search_views,
 )
 from correspond.run import Execution, Layout, explored_model, pusher_can_solve, run_policy
 from observe.io import recorded_truth
-from observe.log import log_observation, scores_dict
+from observe.log import camera_overlay, log_observation, observe_report
 from observe.pipeline import Observation, Scores, observe_frames, score, truth_alignment
 from observe.records import PERCEPTION
 from observe.stage_log import BEHAVIOURS_PATH as OBSERVED_BEHAVIOURS_PATH
@@ -49,7 +49,7 @@ from world.errors import ImitateError
 from world.fields import Rule, Rules, check_fields
 from world.files import AtomicFiles
 from world.generate import generate_scene
-from world.record import BEHAVIOURS_PATH, IMAGE_PATH, log_episode, recording_id, write_recording
+from world.record import BEHAVIOURS_PATH, log_episode, recording_id, write_recording
 from world.tasks import TASKS
 from world.visuals import VISUALS, with_visuals
 
@@ -196,9 +196,7 @@ def story_report(story: Story, record_s: float, out: Path, wall_s: float) -> dic
         "objects": story.config.n_objects,
         "demonstration": {"frames": layout.demonstration.n_frames,
                           "success": layout.demonstration.success},
-        "observe": {"tracks": len(story.observation.tracks.track_ids),
-                    "demonstration_states": layout.observed.n_slices,
-                    "scores": scores_dict(story.scores)},
+        "observe": observe_report(story.observation, story.scores),
         "internal_states": layout.model.n_states,
         "iterations": len(history),
         "rewards": [round(r.current_reward, 6) for r in history],
@@ -242,6 +240,7 @@ def log_story(rec: rr.RecordingStream, story: Story) -> None:
     for record in story.history:
         log_iteration(rec, record, (layout.model,))
     rec.reset_time()
+    log_final(rec, story.history, (layout.model,))
     log_execution(rec, 0, story.execution)
     rec.reset_time()
     for k, lb in enumerate(story.behaviours.learned):
@@ -256,12 +255,10 @@ def story_blueprint(track_ids: tuple[int, ...]) -> rrb.Blueprint:
     def fluents(axis: str) -> list[str]:
         return [f"/{FLUENTS_PATH}/{tid}/{axis}" for tid in track_ids]
 
-    overlay = [f"/{IMAGE_PATH}", "/observe/detections", "/observe/tracks/**"]
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
-                rrb.Spatial2DView(name="demonstration: camera + tracks", origin="/",
-                                  contents=overlay),
+                camera_overlay("demonstration: camera + tracks", track_ids, with_truth=False),
                 rrb.Horizontal(
                     rrb.TimeSeriesView(name="fluent x (m)", origin="/", contents=fluents("x")),
                     rrb.TimeSeriesView(name="fluent y (m)", origin="/", contents=fluents("y")),
@@ -276,17 +273,15 @@ def story_blueprint(track_ids: tuple[int, ...]) -> rrb.Blueprint:
                 ),
                 rrb.Tabs(
                     rrb.TextDocumentView(name="demonstration model", origin=f"/{MODEL_PATH}"),
-                    rrb.TextDocumentView(name="state mapping", origin=f"/{STATE_MAPPING_PATH}/0"),
+                    rrb.TextDocumentView(name="state mapping (last iteration)",
+                                         origin=f"/{FINAL_MAPPING_PATH}/0"),
                     rrb.TextDocumentView(name="perception scores", origin="/observe/scores"),
                     rrb.TextDocumentView(name="run config", origin=f"/{RUN_CONFIG_PATH}"),
                 ),
             ),
             rrb.Vertical(
-                rrb.TimeSeriesView(name="reward", origin=f"/{REWARD_PATH}"),
-                rrb.Tabs(
-                    rrb.GraphView(name="search tree", origin=f"/{SEARCH_PATH}/0"),
-                    rrb.GraphView(name="internal model", origin=f"/{INTERNAL_MODEL_PATH}/0"),
-                ),
+                reward_views(),
+                search_views(),
                 rrb.Tabs(
                     rrb.Spatial2DView(name="pusher execution",
                                       origin=f"/{EXECUTION_PATH}/0"),

@@ -5,6 +5,7 @@ one aligned `key: value` row each (rich markup allowed in values; escape paths w
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 from rich.console import Console
 from rich.progress import Progress, ProgressColumn
@@ -23,3 +24,12 @@ def print_rows(title: str, rows: Sequence[tuple[str, str]], width: int) -> None:
     console.print(f"[bold]{title}[/]")
     for key, value in rows:
         console.print(f"  [bold]{key + ':':<{width}}[/]{value}")
+
+
+REPORT_SCHEMA_VERSION = 1  # raised when a key docs/design.md lists moves or changes meaning
+
+
+def versioned(command: str, report: dict[str, Any]) -> dict[str, Any]:
+    """`report` as a command writes it, with `schema_version` and `command` beside its keys
+    (docs/design.md, "Reports")."""
+    return {"schema_version": REPORT_SCHEMA_VERSION, "command": command, **report}

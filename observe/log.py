@@ -8,6 +8,7 @@ Per-frame data goes out as columns (`send_columns`), one chunk per entity.
 from __future__ import annotations
 
 import json
+from typing import Any
 
 import cv2
 import numpy as np
@@ -147,6 +148,32 @@ def _log_tracks(rec: rr.RecordingStream, obs: Observation) -> None:
         )
 
 
+def observe_report(obs: Observation, scores: Scores | None) -> dict[str, Any]:
+    """The `observe` block of every report that perceives (`observe`, `demo --observe`,
+    `run`): speed (perception only), scores, the model's size, one entry per track (its
+    `final_bin` the colour of the bin it ended in, as perception tells bins apart)."""
+    tracks = obs.tracks
+    report: dict[str, Any] = {
+        "frames": obs.n_frames,
+        "perception": obs.perception,
+        "frames_per_second": round(obs.n_frames / max(obs.seconds, 1e-9), 1),
+        "stage_seconds": {k: round(v, 4) for k, v in obs.stage_seconds.items()},
+        "observe_seconds": round(obs.seconds, 4),
+        "tracks": len(tracks.track_ids),
+        "demonstration_states": obs.model.n_slices,
+        "objects": [
+            {"track_id": int(tid), "colour": tracks.colour[k], "shape": tracks.shape[k],
+             "frames_seen": int(tracks.visible[:, k].sum()),
+             "final_bin": (tracks.bins[b].colour if (b := int(tracks.in_bin[-1, k])) >= 0
+                           else None)}
+            for k, tid in enumerate(tracks.track_ids)
+        ],
+    }
+    if scores is not None:
+        report.update(scores_dict(scores))
+    return report
+
+
 def _rounded(value: float) -> float | None:
     """Six decimals for reading; None for NaN (nothing to score), which JSON cannot hold."""
     return round(float(value), 6) if np.isfinite(value) else None
@@ -197,6 +224,22 @@ def observe_blueprint(track_ids: tuple[int, ...], with_truth: bool,
     return rrb.Blueprint(layout, collapse_panels=True)
 
 
+def camera_overlay(name: str, track_ids: tuple[int, ...], with_truth: bool) -> rrb.Spatial2DView:
+    """The camera frame with detections, tracks (and truth points) over it. Only the tracks are
+    labelled: a detection's box, its track and the truth point sit on one spot, and three
+    labels there would draw over one another."""
+    contents = [f"/{IMAGE_PATH}", f"/{DETECTIONS_PATH}", f"/{TRACKS_PATH}/**"]
+    if with_truth:
+        contents.append(f"/{OBJECTS_PATH}/**")
+    return rrb.Spatial2DView(
+        name=name, origin="/", contents=contents,
+        defaults=[rr.Points2D.from_fields(show_labels=False)],
+        overrides={f"/{DETECTIONS_PATH}": rr.Boxes2D.from_fields(show_labels=False),
+                   **{f"/{TRACKS_PATH}/{tid}": rr.Points2D.from_fields(show_labels=True)
+                      for tid in track_ids}},
+    )
+
+
 def observe_layout(track_ids: tuple[int, ...], with_truth: bool) -> rrb.Container:
     """The frame with truth points, detections and tracks overlaid; x and y fluents of every
     track; perceived (and truth) behaviour logs; the demonstration table, scores, scene."""
@@ -204,18 +247,19 @@ def observe_layout(track_ids: tuple[int, ...], with_truth: bool) -> rrb.Containe
     def fluents(axis: str) -> list[str]:
         return [f"/{FLUENTS_PATH}/{tid}/{axis}" for tid in track_ids]
 
-    overlay = [f"/{IMAGE_PATH}", f"/{DETECTIONS_PATH}", f"/{TRACKS_PATH}/**"]
     logs = [rrb.TextLogView(name="perceived behaviours", origin=f"/{OBSERVED_BEHAVIOURS_PATH}")]
     docs = [rrb.TextDocumentView(name="demonstration model", origin=f"/{MODEL_PATH}")]
     if with_truth:
-        overlay.append(f"/{OBJECTS_PATH}/**")
         logs.append(rrb.TextLogView(name="truth behaviours", origin=f"/{BEHAVIOURS_PATH}"))
         docs += [rrb.TextDocumentView(name="scores", origin=f"/{SCORES_PATH}"),
                  rrb.TensorView(name="DTW cost: perception vs truth",
-                                origin=f"/{DTW_PATH}/{DTW_NAME}/cost")]
+                                origin=f"/{DTW_PATH}/{DTW_NAME}/cost",
+                                scalar_mapping=rrb.TensorScalarMapping(colormap="viridis"),
+                                view_fit="fill")]
     return rrb.Horizontal(
         rrb.Vertical(
-            rrb.Spatial2DView(name="camera + truth + tracks", origin="/", contents=overlay),
+            camera_overlay("camera + truth + tracks" if with_truth else "camera + tracks",
+                           track_ids, with_truth),
             rrb.Horizontal(
                 rrb.TimeSeriesView(name="x (m)", origin="/", contents=fluents("x")),
                 rrb.TimeSeriesView(name="y (m)", origin="/", contents=fluents("y")),

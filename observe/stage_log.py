@@ -26,7 +26,8 @@ def _set_frame(rec: rr.RecordingStream, frame: int, period_s: float) -> None:
 
 
 def log_fluents(rec: rr.RecordingStream, fl: Fluents) -> None:
-    """`observe/fluents/<track_id>/<x,y,angle,vx,vy,omega>` as Scalars columns on `frame`."""
+    """`observe/fluents/<track_id>/<x,y,angle,vx,vy,omega>` as Scalars columns on `frame`,
+    each series named after its track (`magenta ball 0`) so a plot's legend says whose it is."""
     frames = np.arange(fl.n_frames)
     columns = (fl.x_m, fl.y_m, fl.angle_rad, fl.vx_mps, fl.vy_mps, fl.omega_radps)
     for k, tid in enumerate(fl.track_ids):
@@ -34,6 +35,8 @@ def log_fluents(rec: rr.RecordingStream, fl: Fluents) -> None:
             ok = np.isfinite(values[:, k])
             if not ok.any():
                 continue
+            rec.log(f"{FLUENTS_PATH}/{tid}/{name}",
+                    rr.SeriesLines(names=f"{fl.colour[k]} {fl.shape[k]} {tid}"), static=True)
             rec.send_columns(
                 f"{FLUENTS_PATH}/{tid}/{name}",
                 indexes=[
@@ -86,11 +89,14 @@ def log_model(rec: rr.RecordingStream, model: DemonstrationModel) -> None:
 
 
 def log_dtw(rec: rr.RecordingStream, result: DtwResult, name: str) -> None:
-    """`observe/dtw/<name>/cost` (local cost matrix as a Tensor) and `.../path` (LineStrips2D
-    in matrix coordinates: x = column j, y = row i), both static."""
+    """`observe/dtw/<name>/cost` (local cost matrix as a Tensor, its value range the matrix's
+    own so a colormap spans it) and `.../path` (LineStrips2D in matrix coordinates: x = column
+    j, y = row i), both static."""
     base = f"{DTW_PATH}/{name}"
-    rec.log(f"{base}/cost", rr.Tensor(result.local_cost.astype(np.float32),
-                                      dim_names=("i", "j")), static=True)
+    cost = result.local_cost.astype(np.float32)
+    rec.log(f"{base}/cost", rr.Tensor(cost, dim_names=("i", "j"),
+                                      value_range=(float(cost.min()), float(cost.max()))),
+            static=True)
     rec.log(
         f"{base}/path",
         rr.LineStrips2D([result.path[:, ::-1].astype(np.float32)],

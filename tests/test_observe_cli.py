@@ -36,13 +36,14 @@ def entity_rows(path: Path) -> dict[str, int]:
 
 @pytest.fixture(scope="module")
 def observed(tmp_path_factory: pytest.TempPathFactory):
-    """A demo recording, and `imitate observe` run on it: (input, output, report)."""
+    """A demo recording, and `imitate observe` run on it: (input, output, the report's
+    `observe` block)."""
     d = tmp_path_factory.mktemp("observe")
     demo, out, report = d / "demo.rrd", d / "observed.rrd", d / "report.json"
     assert main(["demo", "--task", TASK, "--seed", str(SEED), "--objects", str(OBJECTS),
                  "--out", str(demo)]) == 0
     assert main(["observe", str(demo), "--out", str(out), "--report", str(report)]) == 0
-    return demo, out, json.loads(report.read_text())
+    return demo, out, json.loads(report.read_text())["observe"]
 
 
 def test_observed_recording_verifies_and_stands_alone(observed):
