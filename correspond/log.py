@@ -68,7 +68,8 @@ def mapping_markdown(model: InternalModel, result: SearchResult) -> str:
     actions = (*result.actions, None)
     for step, ((s, j), a) in enumerate(zip(result.path, actions, strict=True)):
         name = "" if a is None else ("stay" if a == STAY else model.action_names[a])
-        lines.append(f"| {step} | {j} | {state_label(model, s)} | {name} |")
+        state = state_label(model, s).replace("|", "\\|")  # a bare | would end the cell
+        lines.append(f"| {step} | {j} | {state} | {name} |")
     return "\n".join(lines)
 
 

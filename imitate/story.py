@@ -258,7 +258,7 @@ def story_blueprint(track_ids: tuple[int, ...]) -> rrb.Blueprint:
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
-                camera_overlay("demonstration: camera + tracks", track_ids, with_truth=False),
+                camera_overlay("demonstration: camera + tracks", with_truth=False),
                 rrb.Horizontal(
                     rrb.TimeSeriesView(name="fluent x (m)", origin="/", contents=fluents("x")),
                     rrb.TimeSeriesView(name="fluent y (m)", origin="/", contents=fluents("y")),

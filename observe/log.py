@@ -122,8 +122,9 @@ def _log_detections(rec: rr.RecordingStream, obs: Observation) -> None:
 
 
 def _log_tracks(rec: rr.RecordingStream, obs: Observation) -> None:
-    """`observe/tracks/<id>`: the pixel centre where seen, label 'colour shape'; `.../trail`:
-    the last `TRAIL_FRAMES` seen positions as one line strip per frame."""
+    """`observe/tracks/<id>`: the pixel centre where seen, label 'colour shape' (shown even
+    where a view hides other labels, `camera_overlay`); `.../trail`: the last `TRAIL_FRAMES`
+    seen positions as one line strip per frame."""
     tracks = obs.tracks
     period_s = tracks.frame_period_s
     for k, tid in enumerate(tracks.track_ids):
@@ -137,7 +138,8 @@ def _log_tracks(rec: rr.RecordingStream, obs: Observation) -> None:
             f"{TRACKS_PATH}/{tid}",
             indexes=_indexes(seen, period_s),
             columns=rr.Points2D.columns(positions=xy, labels=[name] * seen.size,
-                                        colors=[rgb] * seen.size),
+                                        colors=[rgb] * seen.size,
+                                        show_labels=[True] * seen.size),
         )
         first = np.searchsorted(seen, seen - TRAIL_FRAMES + 1)
         strips = [xy[a : b + 1] for b, a in enumerate(first)]
@@ -224,19 +226,19 @@ def observe_blueprint(track_ids: tuple[int, ...], with_truth: bool,
     return rrb.Blueprint(layout, collapse_panels=True)
 
 
-def camera_overlay(name: str, track_ids: tuple[int, ...], with_truth: bool) -> rrb.Spatial2DView:
+def camera_overlay(name: str, with_truth: bool) -> rrb.Spatial2DView:
     """The camera frame with detections, tracks (and truth points) over it. Only the tracks are
-    labelled: a detection's box, its track and the truth point sit on one spot, and three
-    labels there would draw over one another."""
+    labelled (their own rows say so, which beats the view's defaults): a detection's box, its
+    track and the truth point sit on one spot, and three labels there would draw over one
+    another. (Defaults rather than per-entity overrides: each override costs about 9 kB of
+    blueprint in every recording.)"""
     contents = [f"/{IMAGE_PATH}", f"/{DETECTIONS_PATH}", f"/{TRACKS_PATH}/**"]
     if with_truth:
         contents.append(f"/{OBJECTS_PATH}/**")
     return rrb.Spatial2DView(
         name=name, origin="/", contents=contents,
-        defaults=[rr.Points2D.from_fields(show_labels=False)],
-        overrides={f"/{DETECTIONS_PATH}": rr.Boxes2D.from_fields(show_labels=False),
-                   **{f"/{TRACKS_PATH}/{tid}": rr.Points2D.from_fields(show_labels=True)
-                      for tid in track_ids}},
+        defaults=[rr.Points2D.from_fields(show_labels=False),
+                  rr.Boxes2D.from_fields(show_labels=False)],
     )
 
 
@@ -254,12 +256,11 @@ def observe_layout(track_ids: tuple[int, ...], with_truth: bool) -> rrb.Containe
         docs += [rrb.TextDocumentView(name="scores", origin=f"/{SCORES_PATH}"),
                  rrb.TensorView(name="DTW cost: perception vs truth",
                                 origin=f"/{DTW_PATH}/{DTW_NAME}/cost",
-                                scalar_mapping=rrb.TensorScalarMapping(colormap="viridis"),
-                                view_fit="fill")]
+                                scalar_mapping=rrb.TensorScalarMapping(colormap="viridis"))]
     return rrb.Horizontal(
         rrb.Vertical(
             camera_overlay("camera + truth + tracks" if with_truth else "camera + tracks",
-                           track_ids, with_truth),
+                           with_truth),
             rrb.Horizontal(
                 rrb.TimeSeriesView(name="x (m)", origin="/", contents=fluents("x")),
                 rrb.TimeSeriesView(name="y (m)", origin="/", contents=fluents("y")),

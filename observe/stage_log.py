@@ -12,12 +12,14 @@ from observe.dtw import DtwResult
 from observe.fluents import Fluents
 from observe.model import DemonstrationModel, behaviour_names
 from observe.segment import Segments
+from world.spec import PALETTE_RGB
 
 FLUENTS_PATH = "observe/fluents"
 BEHAVIOURS_PATH = "observe/behaviours"
 MODEL_PATH = "observe/model"
 DTW_PATH = "observe/dtw"
 FLUENT_NAMES = ("x", "y", "angle", "vx", "vy", "omega")
+NAMED_FLUENTS = ("x", "y")
 
 
 def _set_frame(rec: rr.RecordingStream, frame: int, period_s: float) -> None:
@@ -26,8 +28,10 @@ def _set_frame(rec: rr.RecordingStream, frame: int, period_s: float) -> None:
 
 
 def log_fluents(rec: rr.RecordingStream, fl: Fluents) -> None:
-    """`observe/fluents/<track_id>/<x,y,angle,vx,vy,omega>` as Scalars columns on `frame`,
-    each series named after its track (`magenta ball 0`) so a plot's legend says whose it is."""
+    """`observe/fluents/<track_id>/<x,y,angle,vx,vy,omega>` as Scalars columns on `frame`;
+    the x and y series, which the layouts plot, are named after their track (`magenta ball 0`)
+    and drawn in its colour, so a plot's legend says whose it is (each name costs a static
+    chunk, about 2 kB of a reference recording's budget)."""
     frames = np.arange(fl.n_frames)
     columns = (fl.x_m, fl.y_m, fl.angle_rad, fl.vx_mps, fl.vy_mps, fl.omega_radps)
     for k, tid in enumerate(fl.track_ids):
@@ -35,8 +39,11 @@ def log_fluents(rec: rr.RecordingStream, fl: Fluents) -> None:
             ok = np.isfinite(values[:, k])
             if not ok.any():
                 continue
-            rec.log(f"{FLUENTS_PATH}/{tid}/{name}",
-                    rr.SeriesLines(names=f"{fl.colour[k]} {fl.shape[k]} {tid}"), static=True)
+            if name in NAMED_FLUENTS:
+                rec.log(f"{FLUENTS_PATH}/{tid}/{name}",
+                        rr.SeriesLines(names=f"{fl.colour[k]} {fl.shape[k]} {tid}",
+                                       colors=PALETTE_RGB[fl.colour[k]]),
+                        static=True)
             rec.send_columns(
                 f"{FLUENTS_PATH}/{tid}/{name}",
                 indexes=[

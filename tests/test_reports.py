@@ -1,13 +1,16 @@
 """One report shape across commands (docs/design.md, "Reports"): every report holds
 `schema_version` and `command` at its top level, and the same thing sits at the same key path
-in every command's report."""
+in every command's report; and what the viewer shows of `run`'s recording on any timeline."""
 
 from __future__ import annotations
 
 import json
+from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
+from rerun.chunk import RrdReader
 
 from imitate.cli import main
 from imitate.summary import REPORT_SCHEMA_VERSION
@@ -89,3 +92,24 @@ def test_final_bin_is_the_bins_colour_in_truth_and_in_perception(reports):
         seen = [o["final_bin"] for o in reports[name]["observe"]["objects"]]
         assert sorted(seen, key=str) == sorted(truth, key=str), name
     assert all(b in COLOURS for b in truth)  # the hand binned the item
+
+
+def static_column(path: Path, entity: str, column: str) -> list:
+    values = [chunk.to_record_batch().column(column).to_pylist()
+              for chunk in RrdReader(path).store().stream()
+              if chunk.entity_path == entity and column in chunk.to_record_batch().schema.names]
+    assert len(values) == 1, f"{entity} {column}: {len(values)} chunks"
+    return values[0]
+
+
+def test_run_recording_shows_learning_and_names_its_fluents_on_every_timeline(reports):
+    """The viewer opens on `frame`: the reward per iteration and the last search tree are
+    static copies, and each fluent's legend names its track rather than `0/x`."""
+    run = Path(reports["run"]["out"])
+    ((chart,),) = static_column(run, "/correspond/final/rewards", "BarChart:values")
+    np.testing.assert_allclose(chart["buffer"], reports["run"]["rewards"], atol=1e-6)
+    assert static_column(run, "/correspond/final/search/0", "GraphNodes:node_ids")[0]
+    for o in reports["run"]["observe"]["objects"]:
+        (names,) = static_column(run, f"/observe/fluents/{o['track_id']}/x",
+                                 "SeriesLines:names")
+        assert names == [f"{o['colour']} {o['shape']} {o['track_id']}"]
