@@ -13,6 +13,7 @@ are out of sight): `correspond/final/rewards` (BarChart: exploitation's reward p
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from dataclasses import asdict
 
 import cv2
@@ -111,7 +112,7 @@ def search_graph(model: InternalModel, result: SearchResult) -> tuple[rr.GraphNo
     )
 
 
-def log_final(rec: rr.RecordingStream, history: tuple[IterationRecord, ...] | list,
+def log_final(rec: rr.RecordingStream, history: Sequence[IterationRecord],
               models: tuple[InternalModel, ...]) -> None:
     """What learning ended with, static so that every timeline shows it: exploitation's reward
     per iteration as a bar chart, and the last iteration's search trees and state mappings."""
@@ -172,18 +173,14 @@ def reward_views() -> rrb.Tabs:
     )
 
 
-def search_views(k: int = 0, with_mapping: bool = False) -> rrb.Tabs:
+def search_views(k: int = 0) -> rrb.Tabs:
     """Layout k's search: the last iteration's tree (any timeline), the tree per iteration (on
-    `iteration`), the internal model, and optionally the last state mapping."""
-    views = [
+    `iteration`) and the internal model."""
+    return rrb.Tabs(
         rrb.GraphView(name="search tree (last iteration)", origin=f"/{FINAL_SEARCH_PATH}/{k}"),
         rrb.GraphView(name="search tree (iteration timeline)", origin=f"/{SEARCH_PATH}/{k}"),
         rrb.GraphView(name="internal model", origin=f"/{INTERNAL_MODEL_PATH}/{k}"),
-    ]
-    if with_mapping:
-        views.insert(1, rrb.TextDocumentView(name="state mapping (last iteration)",
-                                             origin=f"/{FINAL_MAPPING_PATH}/{k}"))
-    return rrb.Tabs(*views)
+    )
 
 
 def learn_blueprint() -> rrb.Blueprint:
