@@ -15,7 +15,7 @@ from rich.table import Table
 
 from correspond.config import default_cache_dir
 from imitate.args import add_model_arguments, config_option, output_path
-from imitate.summary import progress_bar
+from imitate.summary import progress_bar, versioned
 from observe.records import PERCEPTION
 from world.errors import ImitateError, TaskFailed
 from world.files import AtomicFiles, check_writable, same_path
@@ -38,17 +38,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    metavar="N", help="seed (default 0)")
     p.add_argument("--objects", type=config_option("imitate.story.StoryConfig", "n_objects"),
                    default=2, metavar="N",
-                   help="items in the layout (default 2)")
+                   help="items in the layout (default 2; 3 in demo)")
     p.add_argument("--visuals", choices=VISUALS, default="clean",
                    help="visual difficulty of the demonstration's frames (default clean)")
     p.add_argument("--perception", choices=PERCEPTION, default="auto",
                    help="segmentation: classic, learned, or learned on noisy frames (auto)")
     p.add_argument("--iterations", type=config_option("correspond.config.LearnConfig",
                                                       "iterations"), default=30, metavar="M",
-                   help="learning iterations at most; stops after 3 solved in a row (default 30)")
+                   help="learning iterations at most; stops after 3 solved in a row (default 30; "
+                   "100 in learn)")
     p.add_argument("--episodes", type=config_option("behaviours.sarsa.SarsaConfig", "episodes"),
                    default=2000, metavar="E",
-                   help="SARSA episodes per observed behaviour (default 2000)")
+                   help="SARSA episodes per observed behaviour (default 2000; 10000 in behaviours)")
     add_model_arguments(p)
     p.add_argument("--out", type=output_path(".rrd"), default=Path(DEFAULT_OUT),
                    metavar="OUT.rrd", help=f"recording to write (default {DEFAULT_OUT})")
@@ -64,7 +65,7 @@ def summary_table(report: dict[str, Any]) -> Table:
                        f"{'succeeded' if report['demonstration']['success'] else 'failed'}",
         "observe": f"{report['observe']['tracks']} tracks, "
                    f"{report['observe']['demonstration_states']} time slices, MOTA "
-                   f"{report['observe']['scores']['tracking']['mota']}",
+                   f"{report['observe']['tracking']['mota']}",
         "model": f"{report['internal_states']} internal states",
         "learn": f"{report['iterations']} iterations, first reward 0 at "
                  f"{report['first_zero_iteration']}",
@@ -142,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
         record_s = time.perf_counter() - record_start
         report = story_report(story, record_s, args.out, time.perf_counter() - start)
         if args.report is not None:
-            files.write_json(args.report, report)
+            files.write_json(args.report, versioned("run", report))
     console = Console(soft_wrap=True)
     console.print(summary_table(report))
     if story.success:

@@ -1,4 +1,4 @@
-"""Rerun logging of an observation at the DESIGN.md paths, the re-logging of a recording read
+"""Rerun logging of an observation at the docs/design.md paths, the re-logging of a recording read
 back (frames, scene, truth), and the blueprint of an observed recording.
 
 Every function is an observer: it takes an explicit `rr.RecordingStream` and only reads.
@@ -8,6 +8,7 @@ Per-frame data goes out as columns (`send_columns`), one chunk per entity.
 from __future__ import annotations
 
 import json
+from typing import Any
 
 import cv2
 import numpy as np
@@ -121,8 +122,9 @@ def _log_detections(rec: rr.RecordingStream, obs: Observation) -> None:
 
 
 def _log_tracks(rec: rr.RecordingStream, obs: Observation) -> None:
-    """`observe/tracks/<id>`: the pixel centre where seen, label 'colour shape'; `.../trail`:
-    the last `TRAIL_FRAMES` seen positions as one line strip per frame."""
+    """`observe/tracks/<id>`: the pixel centre where seen, label 'colour shape' (shown even
+    where a view hides other labels, `camera_overlay`); `.../trail`: the last `TRAIL_FRAMES`
+    seen positions as one line strip per frame."""
     tracks = obs.tracks
     period_s = tracks.frame_period_s
     for k, tid in enumerate(tracks.track_ids):
@@ -136,7 +138,8 @@ def _log_tracks(rec: rr.RecordingStream, obs: Observation) -> None:
             f"{TRACKS_PATH}/{tid}",
             indexes=_indexes(seen, period_s),
             columns=rr.Points2D.columns(positions=xy, labels=[name] * seen.size,
-                                        colors=[rgb] * seen.size),
+                                        colors=[rgb] * seen.size,
+                                        show_labels=[True] * seen.size),
         )
         first = np.searchsorted(seen, seen - TRAIL_FRAMES + 1)
         strips = [xy[a : b + 1] for b, a in enumerate(first)]
@@ -145,6 +148,32 @@ def _log_tracks(rec: rr.RecordingStream, obs: Observation) -> None:
             indexes=_indexes(seen, period_s),
             columns=rr.LineStrips2D.columns(strips=strips, colors=[rgb] * seen.size),
         )
+
+
+def observe_report(obs: Observation, scores: Scores | None) -> dict[str, Any]:
+    """The `observe` block of every report that perceives (`observe`, `demo --observe`,
+    `run`): speed (perception only), scores, the model's size, one entry per track (its
+    `final_bin` the colour of the bin it ended in, as perception tells bins apart)."""
+    tracks = obs.tracks
+    report: dict[str, Any] = {
+        "frames": obs.n_frames,
+        "perception": obs.perception,
+        "frames_per_second": round(obs.n_frames / max(obs.seconds, 1e-9), 1),
+        "stage_seconds": {k: round(v, 4) for k, v in obs.stage_seconds.items()},
+        "observe_seconds": round(obs.seconds, 4),
+        "tracks": len(tracks.track_ids),
+        "demonstration_states": obs.model.n_slices,
+        "objects": [
+            {"track_id": int(tid), "colour": tracks.colour[k], "shape": tracks.shape[k],
+             "frames_seen": int(tracks.visible[:, k].sum()),
+             "final_bin": (tracks.bins[b].colour if (b := int(tracks.in_bin[-1, k])) >= 0
+                           else None)}
+            for k, tid in enumerate(tracks.track_ids)
+        ],
+    }
+    if scores is not None:
+        report.update(scores_dict(scores))
+    return report
 
 
 def _rounded(value: float) -> float | None:
@@ -174,7 +203,7 @@ def scores_dict(scores: Scores) -> dict:
 def log_observation(rec: rr.RecordingStream, obs: Observation, scores: Scores | None = None,
                     alignment: DtwResult | None = None) -> None:
     """Detections, tracks with trails, fluents, behaviour segments, the demonstration model
-    (Table 4.1 style), the DTW alignment to truth and the scores, at the DESIGN.md paths."""
+    (Table 4.1 style), the DTW alignment to truth and the scores, at the docs/design.md paths."""
     _log_detections(rec, obs)
     _log_tracks(rec, obs)
     log_fluents(rec, obs.fluents)
@@ -197,6 +226,22 @@ def observe_blueprint(track_ids: tuple[int, ...], with_truth: bool,
     return rrb.Blueprint(layout, collapse_panels=True)
 
 
+def camera_overlay(name: str, with_truth: bool) -> rrb.Spatial2DView:
+    """The camera frame with detections, tracks (and truth points) over it. Only the tracks are
+    labelled (their own rows say so, which beats the view's defaults): a detection's box, its
+    track and the truth point sit on one spot, and three labels there would draw over one
+    another. (Defaults rather than per-entity overrides: each override costs about 9 kB of
+    blueprint in every recording.)"""
+    contents = [f"/{IMAGE_PATH}", f"/{DETECTIONS_PATH}", f"/{TRACKS_PATH}/**"]
+    if with_truth:
+        contents.append(f"/{OBJECTS_PATH}/**")
+    return rrb.Spatial2DView(
+        name=name, origin="/", contents=contents,
+        defaults=[rr.Points2D.from_fields(show_labels=False),
+                  rr.Boxes2D.from_fields(show_labels=False)],
+    )
+
+
 def observe_layout(track_ids: tuple[int, ...], with_truth: bool) -> rrb.Container:
     """The frame with truth points, detections and tracks overlaid; x and y fluents of every
     track; perceived (and truth) behaviour logs; the demonstration table, scores, scene."""
@@ -204,18 +249,18 @@ def observe_layout(track_ids: tuple[int, ...], with_truth: bool) -> rrb.Containe
     def fluents(axis: str) -> list[str]:
         return [f"/{FLUENTS_PATH}/{tid}/{axis}" for tid in track_ids]
 
-    overlay = [f"/{IMAGE_PATH}", f"/{DETECTIONS_PATH}", f"/{TRACKS_PATH}/**"]
     logs = [rrb.TextLogView(name="perceived behaviours", origin=f"/{OBSERVED_BEHAVIOURS_PATH}")]
     docs = [rrb.TextDocumentView(name="demonstration model", origin=f"/{MODEL_PATH}")]
     if with_truth:
-        overlay.append(f"/{OBJECTS_PATH}/**")
         logs.append(rrb.TextLogView(name="truth behaviours", origin=f"/{BEHAVIOURS_PATH}"))
         docs += [rrb.TextDocumentView(name="scores", origin=f"/{SCORES_PATH}"),
                  rrb.TensorView(name="DTW cost: perception vs truth",
-                                origin=f"/{DTW_PATH}/{DTW_NAME}/cost")]
+                                origin=f"/{DTW_PATH}/{DTW_NAME}/cost",
+                                scalar_mapping=rrb.TensorScalarMapping(colormap="viridis"))]
     return rrb.Horizontal(
         rrb.Vertical(
-            rrb.Spatial2DView(name="camera + truth + tracks", origin="/", contents=overlay),
+            camera_overlay("camera + truth + tracks" if with_truth else "camera + tracks",
+                           with_truth),
             rrb.Horizontal(
                 rrb.TimeSeriesView(name="x (m)", origin="/", contents=fluents("x")),
                 rrb.TimeSeriesView(name="y (m)", origin="/", contents=fluents("y")),

@@ -1,4 +1,4 @@
-"""Rerun logging of the fluent, segmentation, model and DTW stages at the DESIGN.md paths.
+"""Rerun logging of the fluent, segmentation, model and DTW stages at the docs/design.md paths.
 
 Every function is an observer: it takes an explicit `rr.RecordingStream` and only reads.
 """
@@ -12,12 +12,14 @@ from observe.dtw import DtwResult
 from observe.fluents import Fluents
 from observe.model import DemonstrationModel, behaviour_names
 from observe.segment import Segments
+from world.spec import PALETTE_RGB
 
 FLUENTS_PATH = "observe/fluents"
 BEHAVIOURS_PATH = "observe/behaviours"
 MODEL_PATH = "observe/model"
 DTW_PATH = "observe/dtw"
 FLUENT_NAMES = ("x", "y", "angle", "vx", "vy", "omega")
+NAMED_FLUENTS = ("x", "y")
 
 
 def _set_frame(rec: rr.RecordingStream, frame: int, period_s: float) -> None:
@@ -26,7 +28,10 @@ def _set_frame(rec: rr.RecordingStream, frame: int, period_s: float) -> None:
 
 
 def log_fluents(rec: rr.RecordingStream, fl: Fluents) -> None:
-    """`observe/fluents/<track_id>/<x,y,angle,vx,vy,omega>` as Scalars columns on `frame`."""
+    """`observe/fluents/<track_id>/<x,y,angle,vx,vy,omega>` as Scalars columns on `frame`;
+    the x and y series, which the layouts plot, are named after their track (`magenta ball 0`)
+    and drawn in its colour, so a plot's legend says whose it is (each name costs a static
+    chunk, about 2 kB of a reference recording's budget)."""
     frames = np.arange(fl.n_frames)
     columns = (fl.x_m, fl.y_m, fl.angle_rad, fl.vx_mps, fl.vy_mps, fl.omega_radps)
     for k, tid in enumerate(fl.track_ids):
@@ -34,6 +39,11 @@ def log_fluents(rec: rr.RecordingStream, fl: Fluents) -> None:
             ok = np.isfinite(values[:, k])
             if not ok.any():
                 continue
+            if name in NAMED_FLUENTS:
+                rec.log(f"{FLUENTS_PATH}/{tid}/{name}",
+                        rr.SeriesLines(names=f"{fl.colour[k]} {fl.shape[k]} {tid}",
+                                       colors=PALETTE_RGB[fl.colour[k]]),
+                        static=True)
             rec.send_columns(
                 f"{FLUENTS_PATH}/{tid}/{name}",
                 indexes=[
@@ -86,11 +96,14 @@ def log_model(rec: rr.RecordingStream, model: DemonstrationModel) -> None:
 
 
 def log_dtw(rec: rr.RecordingStream, result: DtwResult, name: str) -> None:
-    """`observe/dtw/<name>/cost` (local cost matrix as a Tensor) and `.../path` (LineStrips2D
-    in matrix coordinates: x = column j, y = row i), both static."""
+    """`observe/dtw/<name>/cost` (local cost matrix as a Tensor, its value range the matrix's
+    own so a colormap spans it) and `.../path` (LineStrips2D in matrix coordinates: x = column
+    j, y = row i), both static."""
     base = f"{DTW_PATH}/{name}"
-    rec.log(f"{base}/cost", rr.Tensor(result.local_cost.astype(np.float32),
-                                      dim_names=("i", "j")), static=True)
+    cost = result.local_cost.astype(np.float32)
+    rec.log(f"{base}/cost", rr.Tensor(cost, dim_names=("i", "j"),
+                                      value_range=(float(cost.min()), float(cost.max()))),
+            static=True)
     rec.log(
         f"{base}/path",
         rr.LineStrips2D([result.path[:, ::-1].astype(np.float32)],
