@@ -26,6 +26,7 @@ COMMANDS = (
     "imitate.cmd_run",
     "imitate.cmd_model",
     "imitate.cmd_train_perception",
+    "imitate.cmd_generate",
 )
 INTERNAL_ERROR = 3
 

@@ -194,10 +194,11 @@ class WrittenEpisode:
 
 
 def write_episode(root: Path, seed: int, schema: Schema, frames: Iterable[Frame],
-                  files: AtomicFiles) -> WrittenEpisode:
+                  files: AtomicFiles, extra: dict[str, Any] | None = None) -> WrittenEpisode:
     """Stage the episode's data, video and episode-metadata files in `files` (they land when
     `files` commits), consuming `frames` one at a time: only the per-frame numbers (a few
-    hundred bytes a frame) are kept until the end, never the images."""
+    hundred bytes a frame) are kept until the end, never the images. `extra` adds columns to
+    the episode's row (its scene, say)."""
     import pyarrow as pa
 
     paths = episode_paths(root, seed)
@@ -270,7 +271,7 @@ def write_episode(root: Path, seed: int, schema: Schema, frames: Iterable[Frame]
         f"videos/{VIDEO_KEY}/to_timestamp": n / schema.fps,
         "meta/episodes/chunk_index": loc["chunk_index"],
         "meta/episodes/file_index": loc["file_index"],
-        "seed": seed, "success": bool(success[-1]),
+        "seed": seed, "success": bool(success[-1]), **(extra or {}),
     }
     for key, feature_stats in stats.items():
         for stat, value in feature_stats.items():

@@ -1,0 +1,349 @@
+"""`imitate generate`: one scripted demonstration per seed, fanned out on an engine (local
+worker processes or Ray tasks), into a LeRobotDataset v3.0 or one Rerun recording per seed.
+
+Every episode depends on its seed and the settings alone, and lands whole or not at all (its
+files are written in one `AtomicFiles` block), so the output is the same whatever the engine
+or the number of workers, and an interrupted run is completed by running it again: seeds whose
+episode is on disk, or that the manifest already lists, are not run twice.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from rich.markup import escape
+from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn
+
+from imitate.args import config_option, int_in
+from imitate.summary import print_rows, progress_bar
+from world.engine import ENGINES, MAX_WORKERS, Engine, EngineConfig
+from world.errors import ImitateError, SceneError
+from world.files import AtomicFiles, check_writable, environment_failure, write_text_atomic
+from world.generate import MAX_OBJECTS, generate_scene
+from world.spec import CameraConfig, SceneSpec
+from world.tasks import TASKS, task_named
+from world.visuals import VISUALS, with_visuals
+
+FORMATS = ("lerobot", "rrd")
+DEFAULT_OBJECTS = 3
+MANIFEST = "manifest.jsonl"
+SETTINGS = "generate.json"
+MAX_SEED = 999_999  # LeRobot's three-digit chunk and file numbers (imitate.lerobot.MAX_SEED)
+RRD_PATH = "episodes/seed-{seed:06d}.rrd"
+RRD_REPORT_PATH = "episodes/seed-{seed:06d}.json"
+BATCH_PER_WORKER = 2
+
+
+def seed_range(text: str) -> range:
+    """`A:B` -> seeds A, A+1, ..., B-1."""
+    a, sep, b = text.partition(":")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a seed range A:B (e.g. 0:100)")
+    try:
+        lo, hi = int(a), int(b)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: A and B of A:B must be integers (e.g. 0:100)") from None
+    if lo < 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: seeds are non-negative; A={lo} < 0")
+    if lo >= hi:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is empty: A={lo} must be less than B={hi} (seeds A to B-1)")
+    if hi - 1 > MAX_SEED:
+        raise argparse.ArgumentTypeError(f"{text!r}: seeds go up to {MAX_SEED}; B={hi} is "
+                                         f"beyond it")
+    return range(lo, hi)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "generate",
+        help="many scripted demonstrations in parallel, as a LeRobot dataset or recordings",
+        description="One scripted demonstration per seed in [A, B), on local worker processes "
+        "or Ray, into DIR: a LeRobotDataset v3.0 (--format lerobot) or one Rerun recording per "
+        "seed (--format rrd), with DIR/manifest.jsonl saying what became of each seed. Run it "
+        "again to complete an interrupted run.",
+    )
+    p.add_argument("--task", choices=TASKS, required=True)
+    p.add_argument("--seeds", type=seed_range, required=True, metavar="A:B",
+                   help="seeds A to B-1, one episode each")
+    p.add_argument("--objects", type=int_in(1, MAX_OBJECTS), default=DEFAULT_OBJECTS,
+                   metavar="K", help=f"items per scene (default {DEFAULT_OBJECTS})")
+    camera = CameraConfig.FIELDS
+    p.add_argument("--noise", type=config_option("world.spec.CameraConfig", "noise_sigma"),
+                   default=None, metavar="SIGMA",
+                   help=f"camera Gaussian noise sigma, {camera['noise_sigma'].interval()}")
+    p.add_argument("--impulse", type=config_option("world.spec.CameraConfig", "impulse_fraction"),
+                   default=None, metavar="FRACTION",
+                   help=f"camera impulse noise fraction, {camera['impulse_fraction'].interval()}")
+    p.add_argument("--visuals", choices=VISUALS, default=None, help="visual difficulty preset")
+    p.add_argument("--workers", type=int_in(1, MAX_WORKERS), default=1, metavar="W",
+                   help="worker processes (local) or CPUs of a Ray started here (default 1)")
+    p.add_argument("--engine", choices=ENGINES, default="local",
+                   help="local worker processes, or Ray tasks (pip install -e \".[ray]\")")
+    p.add_argument("--ray-address", default=None, metavar="ADDR",
+                   help="a running Ray cluster (host:port, ray://host:port or auto)")
+    p.add_argument("--format", choices=FORMATS, required=True, dest="fmt")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR",
+                   help="dataset directory (created; an existing one is completed)")
+    p.set_defaults(run=run)
+
+
+@dataclass(frozen=True)
+class Settings:
+    """What every episode of one output directory shares."""
+
+    format: str
+    task: str
+    objects: int
+    noise: float | None = None
+    impulse: float | None = None
+    visuals: str | None = None
+
+    def scene(self, seed: int) -> SceneSpec:
+        spec = generate_scene(self.task, seed, self.objects)
+        if self.visuals is not None:
+            spec = with_visuals(spec, self.visuals)
+        if self.noise is not None:
+            spec = spec.with_camera(noise_sigma=self.noise)
+        if self.impulse is not None:
+            spec = spec.with_camera(impulse_fraction=self.impulse)
+        return spec
+
+
+@dataclass(frozen=True)
+class Job:
+    root: str
+    settings: Settings
+    seed: int
+
+
+def schema_of(settings: Settings, spec: SceneSpec):
+    """The dataset's columns for these settings (objects named by position: scenes name their
+    items by shape, which differs between seeds)."""
+    from imitate.lerobot import Schema
+    from world.state import ACTION_NAMES, AGENT_QUANTITIES, OBJECT_QUANTITIES
+
+    fps = spec.physics.frame_rate_hz
+    if fps != int(fps):
+        raise ImitateError(f"frame_rate_hz={fps:g} is not a whole number; LeRobot needs an "
+                           "integer fps")
+    objects = tuple(f"object_{i}" for i in range(settings.objects))
+    return Schema(
+        task=task_named(settings.task).goal, fps=int(fps),
+        height_px=spec.camera.height_px, width_px=spec.camera.width_px,
+        state_names=tuple(f"hand.{q}" for q in AGENT_QUANTITIES)
+        + tuple(f"{o}.{q}" for o in objects for q in OBJECT_QUANTITIES),
+        action_names=ACTION_NAMES["hand"], object_names=objects,
+    ).validate()
+
+
+def _row(job: Job, status: str, reason: str | None = None, frames: int = 0,
+         success: bool = False, path: str | None = None) -> dict[str, Any]:
+    return {"seed": job.seed, "task": job.settings.task, "status": status, "reason": reason,
+            "frames": frames, "success": success, "path": path}
+
+
+def _failure(stream, spec: SceneSpec, seed: int) -> str:
+    import numpy as np
+
+    from world.episode import Episode
+
+    h, w = spec.camera.height_px, spec.camera.width_px
+    return Episode(spec=stream.spec, seed=seed, agent="hand", camera=stream.camera,
+                   frames=np.zeros((0, h, w, 3), np.uint8), masks=np.zeros((0, h, w), np.uint8),
+                   truth=stream.truth, success=bool(stream.success),
+                   timed_out=bool(stream.timed_out)).failure() or "the task was not reached"
+
+
+def run_seed(job: Job) -> dict[str, Any]:
+    """Make the episode of one seed (or find it made) and say what became of it: a manifest
+    row. A layout that cannot be placed is skipped; a demonstration that does not reach the
+    goal is failed and leaves nothing on disk."""
+    import cv2
+
+    cv2.setNumThreads(1)
+    if job.settings.format == "lerobot":
+        return _run_lerobot(job)
+    return _run_rrd(job)
+
+
+def _run_lerobot(job: Job) -> dict[str, Any]:
+    from imitate.lerobot import episode_paths, read_episode_row, write_episode
+    from world.demonstrator import demonstration_script
+    from world.episode import EpisodeStream
+    from world.hand import time_limit_s
+
+    root = Path(job.root)
+    data_path = str(episode_paths(root, job.seed)["data"].relative_to(root))
+    done = read_episode_row(root, job.seed)
+    if done is not None:
+        return _row(job, "ok", None, done["length"], done["success"], data_path)
+    try:
+        spec = job.settings.scene(job.seed)
+    except SceneError as exc:
+        return _row(job, "skipped", str(exc))
+    stream = EpisodeStream(spec, "hand", demonstration_script, job.seed,
+                           max_duration_s=time_limit_s(spec))
+    extra = {"objects": [o.name for o in spec.objects], "scene": spec.to_json()}
+    files = AtomicFiles()
+    try:
+        written = write_episode(root, job.seed, schema_of(job.settings, spec), stream, files,
+                                extra)
+    except BaseException:
+        files.discard()
+        raise
+    if not written.success:
+        files.discard()
+        return _row(job, "failed", _failure(stream, spec, job.seed), written.length)
+    files.commit()
+    return _row(job, "ok", None, written.length, True, data_path)
+
+
+def _run_rrd(job: Job) -> dict[str, Any]:
+    from world.demonstrator import run_demonstration
+    from world.record import save_episode
+
+    root = Path(job.root)
+    rrd, report = (root / p.format(seed=job.seed) for p in (RRD_PATH, RRD_REPORT_PATH))
+    rel = str(rrd.relative_to(root))
+    if rrd.is_file() and report.is_file():
+        try:
+            done = json.loads(report.read_text())
+            return _row(job, "ok", None, int(done["frames"]), bool(done["success"]), rel)
+        except (OSError, ValueError, KeyError):
+            pass  # a report that does not read: make the episode again
+    try:
+        spec = job.settings.scene(job.seed)
+    except SceneError as exc:
+        return _row(job, "skipped", str(exc))
+    episode = run_demonstration(spec, job.seed)
+    if not episode.success:
+        return _row(job, "failed", episode.failure(), episode.n_frames)
+    rrd.parent.mkdir(parents=True, exist_ok=True)
+    with AtomicFiles() as files:
+        save_episode(episode, rrd, files)
+        files.write_json(report, {"seed": job.seed, "task": spec.task,
+                                  "frames": episode.n_frames, "success": True})
+    return _row(job, "ok", None, episode.n_frames, True, rel)
+
+
+def read_manifest(root: Path) -> dict[int, dict[str, Any]]:
+    path = root / MANIFEST
+    if not path.is_file():
+        return {}
+    rows = {}
+    for line in path.read_text().splitlines():
+        if line.strip():
+            row = json.loads(line)
+            rows[int(row["seed"])] = row
+    return rows
+
+
+def write_manifest(root: Path, rows: dict[int, dict[str, Any]]) -> None:
+    write_text_atomic(root / MANIFEST, "".join(json.dumps(rows[s], sort_keys=True) + "\n"
+                                               for s in sorted(rows)))
+
+
+def prepare_out(root: Path, settings: Settings) -> None:
+    """Create `root`, or check that it holds a dataset made with the same settings."""
+    wanted = asdict(settings)
+    if root.exists() and not root.is_dir():
+        raise ImitateError(f"--out {str(root)!r} is a file; give a directory")
+    if root.is_dir() and any(root.iterdir()):
+        marker = root / SETTINGS
+        if not marker.is_file():
+            raise ImitateError(
+                f"--out {str(root)!r} holds files that are not an `imitate generate` output "
+                f"(no {SETTINGS}); give a new or empty directory")
+        try:
+            found = json.loads(marker.read_text())
+        except (OSError, ValueError):
+            raise ImitateError(f"{str(marker)!r} does not read as JSON; give a new or empty "
+                               "directory") from None
+        if found != wanted:
+            diff = ", ".join(f"{k}={found.get(k)!r} (asked {v!r})" for k, v in wanted.items()
+                             if found.get(k) != v)
+            raise ImitateError(
+                f"--out {str(root)!r} holds a dataset made with other settings: {diff}; "
+                "run with the same settings to complete it, or give a new directory")
+        check_writable(root / MANIFEST)
+        return
+    if not root.parent.is_dir():
+        raise ImitateError(f"directory {str(root.parent)!r} does not exist; create it first")
+    try:
+        root.mkdir(exist_ok=True)
+    except OSError as exc:
+        raise environment_failure(root, exc) from None
+    check_writable(root / MANIFEST)
+    with AtomicFiles() as files:
+        files.write_json(root / SETTINGS, wanted)
+
+
+def run(args: argparse.Namespace) -> int:
+    engine_config = EngineConfig(args.engine, args.workers, args.ray_address).validate()
+    settings = Settings(args.fmt, args.task, args.objects, args.noise, args.impulse,
+                        args.visuals)
+    if args.fmt == "lerobot":
+        try:
+            import av  # noqa: F401
+            import pyarrow  # noqa: F401
+        except ImportError:
+            raise ImitateError("--format lerobot needs pyarrow and PyAV: pip install -e "
+                               "\".[dataset]\"") from None
+    root = args.out
+    prepare_out(root, settings)
+    rows = read_manifest(root)
+    todo = [s for s in args.seeds if s not in rows]
+    batch = max(1, args.workers * BATCH_PER_WORKER)
+    start = time.perf_counter()
+    frames = 0
+    with Engine(engine_config) as engine, progress_bar(
+        TextColumn(f"[bold]{args.task}[/] episodes"), BarColumn(), MofNCompleteColumn(),
+        TextColumn("{task.fields[fps]:.0f} frames/s, {task.fields[failures]} failed/skipped"),
+        TimeElapsedColumn(),
+    ) as bar:
+        job = bar.add_task("generate", total=len(args.seeds),
+                           completed=len(args.seeds) - len(todo), fps=0.0, failures=0)
+        for i in range(0, len(todo), batch):
+            seeds = todo[i : i + batch]
+            jobs = [Job(str(root), settings, s) for s in seeds]
+            done = len(args.seeds) - len(todo) + i
+            results = engine.map(run_seed, jobs,
+                                 on_result=lambda n, d=done: bar.update(job, completed=d + n))
+            for r in results:
+                rows[r["seed"]] = r
+                frames += r["frames"]
+            write_manifest(root, rows)
+            failures = sum(rows[s]["status"] != "ok" for s in args.seeds if s in rows)
+            bar.update(job, fps=frames / (time.perf_counter() - start), failures=failures)
+        ok = sorted(s for s, r in rows.items() if r["status"] == "ok")
+        if args.fmt == "lerobot" and ok:
+            bar.update(job, description="finalize")
+            from imitate.lerobot import finalize
+
+            finalize(root, schema_of(settings, settings.scene(ok[0])), ok, asdict(settings))
+    wall_s = time.perf_counter() - start
+    print_summary(root, args, rows, frames, wall_s)
+    return 0
+
+
+def print_summary(root: Path, args: argparse.Namespace, rows: dict[int, dict], frames: int,
+                  wall_s: float) -> None:
+    mine = [rows[s] for s in args.seeds]
+    count = {k: sum(r["status"] == k for r in mine) for k in ("ok", "failed", "skipped")}
+    out = [
+        ("seeds", f"{args.seeds.start}:{args.seeds.stop} ({len(mine)})"),
+        ("episodes", f"{count['ok']} ok, {count['failed']} failed, {count['skipped']} skipped"),
+        ("frames", f"{sum(r['frames'] for r in mine if r['status'] == 'ok'):,}"),
+        ("speed", f"{frames / wall_s:.0f} frames/s this run ({args.engine}, {args.workers} "
+                  "worker(s))" if frames else "nothing left to run"),
+        ("format", args.fmt),
+        ("manifest", escape(str(root / MANIFEST))),
+    ]
+    print_rows("imitate generate", out, 11)
