@@ -296,6 +296,12 @@ def run(args: argparse.Namespace) -> int:
         except ImportError:
             raise ImitateError("--format lerobot needs pyarrow and PyAV: pip install -e "
                                "\".[dataset]\"") from None
+    if args.engine == "ray":
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            raise ImitateError("--engine ray needs Ray, which is not installed: pip install -e "
+                               "\".[ray]\" (or use --engine local)") from None
     root = args.out
     prepare_out(root, settings)
     rows = read_manifest(root)

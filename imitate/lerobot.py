@@ -376,8 +376,22 @@ def _renumber(files: AtomicFiles, root: Path, seed: int, row: dict, episode_inde
     _write_parquet(files, paths["data"], table)
     row = {**row, "episode_index": episode_index, "dataset_from_index": from_index,
            "dataset_to_index": from_index + n}
+    for key in ("episode_index", "index"):
+        values = column_values(table, key).reshape(n, 1)
+        row.update({f"stats/{key}/{stat}": v for stat, v in _numeric_stats(values).items()})
     _write_parquet(files, paths["episode"], pa.Table.from_pylist([row]))
     return row
+
+
+def column_values(table: Any, name: str) -> np.ndarray:
+    """A parquet column as numpy: (T,) for scalars, (T, D) for fixed-size lists."""
+    import pyarrow as pa
+
+    col = table.column(name).combine_chunks()
+    if pa.types.is_fixed_size_list(col.type):
+        flat = col.flatten().to_numpy(zero_copy_only=False)
+        return flat.reshape(len(col), col.type.list_size)
+    return col.to_numpy(zero_copy_only=False)
 
 
 def _tasks_table(task: str) -> Any:
