@@ -25,6 +25,7 @@ exact from per-channel histograms.
 
 from __future__ import annotations
 
+import contextlib
 import json
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -135,7 +136,9 @@ class VideoEncoder:
     def __init__(self, f: Any, schema: Schema):
         import av
 
-        self._container = av.open(f, mode="w", format="mp4")
+        # By path: FFmpeg's own I/O reports a full disk as an OSError; through a Python file
+        # object PyAV would print the failure as a dropped exception besides.
+        self._container = av.open(f.name, mode="w", format="mp4")
         stream = self._container.add_stream(
             VIDEO_CODEC, rate=Fraction(schema.fps),
             options={"crf": str(VIDEO_CRF), "preset": VIDEO_PRESET})
@@ -156,6 +159,14 @@ class VideoEncoder:
     def close(self) -> None:
         self._container.mux(self._stream.encode(None))
         self._container.close()
+        self._container = None
+
+    def abandon(self) -> None:
+        """Close the file after a failure (a full disk, an interrupt), writing nothing more."""
+        if self._container is not None:
+            container, self._container = self._container, None
+            with contextlib.suppress(OSError):
+                container.close()
 
 
 def _verify_video(frames: int) -> Any:
@@ -211,15 +222,21 @@ def write_episode(root: Path, seed: int, schema: Schema, frames: Iterable[Frame]
     offsets = np.array([0, 256, 512], dtype=np.uint16)
 
     def fill(f: Any) -> None:
-        nonlocal sampled, hist
         encoder = VideoEncoder(f, schema)
+        try:
+            encode(encoder)
+        finally:
+            encoder.abandon()
+
+    def encode(encoder: VideoEncoder) -> None:
+        nonlocal sampled
         for frame in frames:
             if frame.image is None:
                 raise ImitateError("a LeRobot dataset needs rendered frames (render=True)")
             encoder.add(frame.image)
             if frame.index % IMAGE_STATS_EVERY == 0:
                 codes = (frame.image.reshape(-1, 3) + offsets).ravel()
-                hist += np.bincount(codes, minlength=768).reshape(3, 256)
+                hist[...] += np.bincount(codes, minlength=768).reshape(3, 256)
                 sampled += 1
             rows["state"].append(frame.state)
             rows["action"].append(frame.action)
