@@ -144,6 +144,35 @@ def _best_rate(env, steps: int, runs: int) -> float:
 
 
 # key -> "module:function"; imported only when run, so `imitate --help` stays quick.
+GENERATE_SEEDS = 16
+GENERATE_WORKERS = 2
+
+
+def generate_fps(quick: bool) -> float | None:
+    """Frames/s end to end from seeds to a LeRobot dataset on disk (`imitate generate`: worker
+    start-up, physics, rendering, truth, H.264, parquet, finalize) with 2 local workers:
+    `clean`, 3 items, 16 seeds (2 seeds of 1 item when quick); None without pyarrow or PyAV."""
+    import tempfile
+    from pathlib import Path
+
+    from imitate.cmd_generate import Settings, generate
+    from world.engine import EngineConfig
+
+    try:
+        import av  # noqa: F401
+        import pyarrow  # noqa: F401
+    except ImportError:
+        return None
+    seeds = range(2 if quick else GENERATE_SEEDS)
+    settings = Settings("lerobot", BENCH_TASK, 1 if quick else 3)
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        rows = generate(Path(tmp) / "ds", settings, seeds,
+                        EngineConfig("local", GENERATE_WORKERS))
+        wall_s = time.perf_counter() - start
+    return sum(r["frames"] for r in rows.values() if r["status"] == "ok") / wall_s
+
+
 BENCHMARKS: dict[str, str] = {
     "astar_seconds": "correspond.bench:astar_seconds",
     "learn_iteration_seconds": "correspond.bench:learn_iteration_seconds",
@@ -155,6 +184,7 @@ BENCHMARKS: dict[str, str] = {
     "perception_learned_fps": "observe.bench:perception_learned_fps",
     "env_steps_per_second": "imitate.bench:env_steps_per_second",
     "env_steps_per_second_gym_pusht": "imitate.bench:env_steps_per_second_gym_pusht",
+    "generate_fps": "imitate.bench:generate_fps",
 }
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -285,57 +286,79 @@ def prepare_out(root: Path, settings: Settings) -> None:
         files.write_json(root / SETTINGS, wanted)
 
 
-def run(args: argparse.Namespace) -> int:
-    engine_config = EngineConfig(args.engine, args.workers, args.ray_address).validate()
-    settings = Settings(args.fmt, args.task, args.objects, args.noise, args.impulse,
-                        args.visuals)
-    if args.fmt == "lerobot":
+def check_engine(engine_config: EngineConfig, settings: Settings) -> None:
+    """Optional packages the run needs, checked before anything is written."""
+    if engine_config.engine == "ray":
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            raise ImitateError("--engine ray needs Ray, which is not installed: pip install -e "
+                               "\".[ray]\" (or use --engine local)") from None
+    if settings.format == "lerobot":
         try:
             import av  # noqa: F401
             import pyarrow  # noqa: F401
         except ImportError:
             raise ImitateError("--format lerobot needs pyarrow and PyAV: pip install -e "
                                "\".[dataset]\"") from None
-    if args.engine == "ray":
-        try:
-            import ray  # noqa: F401
-        except ImportError:
-            raise ImitateError("--engine ray needs Ray, which is not installed: pip install -e "
-                               "\".[ray]\" (or use --engine local)") from None
-    root = args.out
+
+
+def generate(root: Path, settings: Settings, seeds: range, engine_config: EngineConfig,
+             progress: Callable[[int, int, int], None] | None = None) -> dict[int, dict]:
+    """Make the episodes of `seeds` not yet in `root`'s manifest, in batches of a few per
+    worker (the manifest is rewritten after each), then finalize the dataset; returns every
+    manifest row. `progress(done, frames, failures)` after each result and batch."""
+    check_engine(engine_config, settings)
     prepare_out(root, settings)
     rows = read_manifest(root)
-    todo = [s for s in args.seeds if s not in rows]
-    batch = max(1, args.workers * BATCH_PER_WORKER)
-    start = time.perf_counter()
+    todo = [s for s in seeds if s not in rows]
+    batch = max(1, engine_config.workers * BATCH_PER_WORKER)
     frames = 0
-    with Engine(engine_config) as engine, progress_bar(
+
+    def failures() -> int:
+        return sum(rows[s]["status"] != "ok" for s in seeds if s in rows)
+
+    with Engine(engine_config) as engine:
+        for i in range(0, len(todo), batch):
+            jobs = [Job(str(root), settings, s) for s in todo[i : i + batch]]
+            done = len(seeds) - len(todo) + i
+            report = None if progress is None else (
+                lambda n, d=done, f=frames: progress(d + n, f, failures()))
+            for r in engine.map(run_seed, jobs, on_result=report):
+                rows[r["seed"]] = r
+                frames += r["frames"]
+            write_manifest(root, rows)
+            if progress is not None:
+                progress(done + len(jobs), frames, failures())
+    ok = sorted(s for s, r in rows.items() if r["status"] == "ok")
+    if settings.format == "lerobot" and ok:
+        from imitate.lerobot import finalize
+
+        finalize(root, schema_of(settings, settings.scene(ok[0])), ok, asdict(settings))
+    return rows
+
+
+def run(args: argparse.Namespace) -> int:
+    engine_config = EngineConfig(args.engine, args.workers, args.ray_address).validate()
+    settings = Settings(args.fmt, args.task, args.objects, args.noise, args.impulse,
+                        args.visuals)
+    start = time.perf_counter()
+    ran = 0
+    with progress_bar(
         TextColumn(f"[bold]{args.task}[/] episodes"), BarColumn(), MofNCompleteColumn(),
         TextColumn("{task.fields[fps]:.0f} frames/s, {task.fields[failures]} failed/skipped"),
         TimeElapsedColumn(),
     ) as bar:
-        job = bar.add_task("generate", total=len(args.seeds),
-                           completed=len(args.seeds) - len(todo), fps=0.0, failures=0)
-        for i in range(0, len(todo), batch):
-            seeds = todo[i : i + batch]
-            jobs = [Job(str(root), settings, s) for s in seeds]
-            done = len(args.seeds) - len(todo) + i
-            results = engine.map(run_seed, jobs,
-                                 on_result=lambda n, d=done: bar.update(job, completed=d + n))
-            for r in results:
-                rows[r["seed"]] = r
-                frames += r["frames"]
-            write_manifest(root, rows)
-            failures = sum(rows[s]["status"] != "ok" for s in args.seeds if s in rows)
-            bar.update(job, fps=frames / (time.perf_counter() - start), failures=failures)
-        ok = sorted(s for s, r in rows.items() if r["status"] == "ok")
-        if args.fmt == "lerobot" and ok:
-            bar.update(job, description="finalize")
-            from imitate.lerobot import finalize
+        job = bar.add_task("generate", total=len(args.seeds), fps=0.0, failures=0)
 
-            finalize(root, schema_of(settings, settings.scene(ok[0])), ok, asdict(settings))
-    wall_s = time.perf_counter() - start
-    print_summary(root, args, rows, frames, wall_s)
+        def progress(done: int, frames: int, failures: int) -> None:
+            nonlocal ran
+            ran = frames
+            bar.update(job, completed=done, failures=failures,
+                       fps=frames / (time.perf_counter() - start))
+
+        rows = generate(args.out, settings, args.seeds, engine_config, progress)
+    print_summary(args.out, args, rows, ran, time.perf_counter() - start)
     return 0
 
 
