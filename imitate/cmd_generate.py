@@ -14,6 +14,7 @@ import json
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -83,6 +84,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    default=None, metavar="FRACTION",
                    help=f"camera impulse noise fraction, {camera['impulse_fraction'].interval()}")
     p.add_argument("--visuals", choices=VISUALS, default=None, help="visual difficulty preset")
+    p.add_argument("--observe", action="store_true",
+                   help="also run perception on each episode's frames: the dataset gains the "
+                   "perceived positions and behaviours of its objects (observed.xy_px, "
+                   "observed.label); an episode's frames are then held in memory")
     p.add_argument("--workers", type=int_in(1, MAX_WORKERS), default=1, metavar="W",
                    help="worker processes (local) or CPUs of a Ray started here (default 1)")
     p.add_argument("--engine", choices=ENGINES, default="local",
@@ -105,6 +110,7 @@ class Settings:
     noise: float | None = None
     impulse: float | None = None
     visuals: str | None = None
+    observe: bool = False
 
     def scene(self, seed: int) -> SceneSpec:
         spec = generate_scene(self.task, seed, self.objects)
@@ -140,7 +146,7 @@ def schema_of(settings: Settings, spec: SceneSpec):
         height_px=spec.camera.height_px, width_px=spec.camera.width_px,
         state_names=tuple(f"hand.{q}" for q in AGENT_QUANTITIES)
         + tuple(f"{o}.{q}" for o in objects for q in OBJECT_QUANTITIES),
-        action_names=ACTION_NAMES["hand"], object_names=objects,
+        action_names=ACTION_NAMES["hand"], object_names=objects, observed=settings.observe,
     ).validate()
 
 
@@ -192,10 +198,15 @@ def _run_lerobot(job: Job) -> dict[str, Any]:
     stream = EpisodeStream(spec, "hand", demonstration_script, job.seed,
                            max_duration_s=time_limit_s(spec))
     extra = {"objects": [o.name for o in spec.objects], "scene": spec.to_json()}
+    frames, more = stream, None
+    if job.settings.observe:
+        images: list = []
+        frames = _keeping_images(stream, images)
+        more = partial(perceived_columns, stream, images)
     files = AtomicFiles()
     try:
-        written = write_episode(root, job.seed, schema_of(job.settings, spec), stream, files,
-                                extra)
+        written = write_episode(root, job.seed, schema_of(job.settings, spec), frames, files,
+                                extra, more)
     except BaseException:
         files.discard()
         raise
@@ -204,6 +215,34 @@ def _run_lerobot(job: Job) -> dict[str, Any]:
         return _row(job, "failed", _failure(stream, spec, job.seed), written.length)
     files.commit()
     return _row(job, "ok", None, written.length, True, data_path)
+
+
+def _keeping_images(stream, images: list):
+    for frame in stream:
+        images.append(frame.image)
+        yield frame
+
+
+def perceived_columns(stream, images: list) -> dict[str, Any]:
+    """What perception makes of the episode's frames, per object slot: its track's pixel
+    position (NaN where unseen) and behaviour label (-1 without a track); tracks take the slot
+    of the truth object they match (Hungarian, on mean distance)."""
+    import numpy as np
+
+    from observe.pipeline import observe_frames
+    from observe.segment import match_tracks
+
+    obs = observe_frames(np.stack(images), stream.camera, stream.spec.physics.frame_period_s,
+                         "auto")
+    images.clear()
+    n_frames, n_objects = len(stream.truth.label), len(stream.spec.objects)
+    xy = np.full((n_frames, n_objects, 2), np.nan, dtype=np.float32)
+    label = np.full((n_frames, n_objects), -1, dtype=np.int8)
+    tracks = obs.tracks
+    for k, n in match_tracks(stream.camera.to_m(tracks.xy_px), stream.truth.xy_m):
+        xy[:, n] = tracks.xy_px[:, k]
+        label[:, n] = obs.segments.labels[:, k]
+    return {"observed.xy_px": xy.reshape(n_frames, -1), "observed.label": label}
 
 
 def _run_rrd(job: Job) -> dict[str, Any]:
@@ -228,7 +267,12 @@ def _run_rrd(job: Job) -> dict[str, Any]:
         return _row(job, "failed", episode.failure(), episode.n_frames)
     rrd.parent.mkdir(parents=True, exist_ok=True)
     with AtomicFiles() as files:
-        save_episode(episode, rrd, files)
+        if job.settings.observe:
+            from imitate.cmd_demo import observe_episode
+
+            observe_episode(episode, rrd, files=files)
+        else:
+            save_episode(episode, rrd, files)
         files.write_json(report, {"seed": job.seed, "task": spec.task,
                                   "frames": episode.n_frames, "success": True})
     return _row(job, "ok", None, episode.n_frames, True, rel)
@@ -299,8 +343,8 @@ def check_engine(engine_config: EngineConfig, settings: Settings) -> None:
             import av  # noqa: F401
             import pyarrow  # noqa: F401
         except ImportError:
-            raise ImitateError("--format lerobot needs pyarrow and PyAV: pip install -e "
-                               "\".[dataset]\"") from None
+            raise ImitateError("--format lerobot needs pyarrow and PyAV, which are not "
+                               "installed: pip install -e . installs them") from None
 
 
 def generate(root: Path, settings: Settings, seeds: range, engine_config: EngineConfig,
@@ -341,7 +385,7 @@ def generate(root: Path, settings: Settings, seeds: range, engine_config: Engine
 def run(args: argparse.Namespace) -> int:
     engine_config = EngineConfig(args.engine, args.workers, args.ray_address).validate()
     settings = Settings(args.fmt, args.task, args.objects, args.noise, args.impulse,
-                        args.visuals)
+                        args.visuals, args.observe)
     start = time.perf_counter()
     ran = 0
     with progress_bar(

@@ -27,7 +27,8 @@ from __future__ import annotations
 
 import contextlib
 import json
-from collections.abc import Iterable, Sequence
+import warnings
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
@@ -71,6 +72,7 @@ class Schema:
     state_names: tuple[str, ...]
     action_names: tuple[str, ...]
     object_names: tuple[str, ...]  # position-based (object_0, ...): scenes name items by shape
+    observed: bool = False  # with the perceived `observed.xy_px` and `observed.label` columns
 
     def validate(self) -> Schema:
         if self.height_px % 2 or self.width_px % 2:
@@ -108,9 +110,11 @@ def _fixed_list(values: np.ndarray, pa_type: Any) -> Any:
 def _numeric_stats(values: np.ndarray) -> dict[str, list]:
     """LeRobot's per-feature stats over axis 0 of (T, D) values (float64 lists)."""
     v = values.astype(np.float64)
-    return {"min": v.min(axis=0).tolist(), "max": v.max(axis=0).tolist(),
-            "mean": v.mean(axis=0).tolist(), "std": v.std(axis=0).tolist(),
-            "count": [int(v.shape[0])]}
+    with warnings.catch_warnings():  # a perceived column no track ever filled is all NaN
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return {"min": np.nanmin(v, axis=0).tolist(), "max": np.nanmax(v, axis=0).tolist(),
+                "mean": np.nanmean(v, axis=0).tolist(), "std": np.nanstd(v, axis=0).tolist(),
+                "count": [int(v.shape[0])]}
 
 
 def _histogram_stats(hist: np.ndarray, count: int) -> dict[str, list]:
@@ -205,11 +209,14 @@ class WrittenEpisode:
 
 
 def write_episode(root: Path, seed: int, schema: Schema, frames: Iterable[Frame],
-                  files: AtomicFiles, extra: dict[str, Any] | None = None) -> WrittenEpisode:
+                  files: AtomicFiles, extra: dict[str, Any] | None = None,
+                  more_columns: Callable[[], dict[str, np.ndarray]] | None = None
+                  ) -> WrittenEpisode:
     """Stage the episode's data, video and episode-metadata files in `files` (they land when
     `files` commits), consuming `frames` one at a time: only the per-frame numbers (a few
     hundred bytes a frame) are kept until the end, never the images. `extra` adds columns to
-    the episode's row (its scene, say)."""
+    the episode's row (its scene, say); `more_columns()`, called once the frames are
+    consumed, adds per-frame columns (T, D) (what perception made of them, say)."""
     import pyarrow as pa
 
     paths = episode_paths(root, seed)
@@ -271,6 +278,7 @@ def write_episode(root: Path, seed: int, schema: Schema, frames: Iterable[Frame]
         "index": frame_index.copy(), "task_index": np.zeros(n, np.int64),
         "next.reward": next_reward, "next.done": done, "next.success": next_success,
         "truth.label": label, "truth.bin_index": bins,
+        **(more_columns() if more_columns is not None else {}),
     }
     table = pa.table({k: (_fixed_list(v, pa.from_numpy_dtype(v.dtype)) if v.ndim == 2
                           else pa.array(v)) for k, v in columns.items()})
@@ -359,6 +367,9 @@ def features(schema: Schema) -> dict[str, dict]:
         "next.success": scalar("bool"),
         "truth.label": vector("int8", schema.object_names),
         "truth.bin_index": vector("int8", schema.object_names),
+        **({"observed.xy_px": vector("float32", [f"{o}.{q}" for o in schema.object_names
+                                                  for q in ("x_px", "y_px")]),
+            "observed.label": vector("int8", schema.object_names)} if schema.observed else {}),
     }
 
 
@@ -366,6 +377,11 @@ EXTRA_COLUMNS = {
     "truth.label": "ground-truth behaviour of each object this frame (physics, not pixels), "
                    "an index into `behaviours`",
     "truth.bin_index": "the bin each object is in this frame, -1 outside every bin",
+    "observed.xy_px": "with --observe: where perception (pixels only) saw each object, in image "
+                      "pixels (NaN where no track), tracks given object slots by matching "
+                      "them to the truth",
+    "observed.label": "with --observe: the behaviour perception gave each object's track, an "
+                      "index into `behaviours`, -1 where no track",
     "next.success": "every item at its goal after this row's action",
     "observation.state": "agent x_m, y_m, vx_mps, vy_mps, then per object x_m, y_m, "
                          "angle_rad, vx_mps, vy_mps, omega_radps (SI units, world.state)",

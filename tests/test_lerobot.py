@@ -158,3 +158,21 @@ def test_stats_agree_with_the_data(dataset: Path):
     for v in image.values():
         assert v.shape == (3, 1, 1) and (0 <= v).all() and (v <= 1).all()
     assert (image["min"] <= image["mean"]).all() and (image["mean"] <= image["max"]).all()
+
+
+def test_observe_adds_what_perception_saw(tmp_path: Path):
+    root = tmp_path / "observed"
+    assert main(["generate", "--task", "clean", "--seeds", "3:4", "--objects", "1", "--observe",
+                 "--format", "lerobot", "--out", str(root)]) == 0
+    info, data = info_of(root), data_of(root)
+    assert info["features"]["observed.xy_px"]["names"] == ["object_0.x_px", "object_0.y_px"]
+    assert info["features"]["observed.label"]["shape"] == [1]
+    assert "observed.label" in info["imitate"]["columns"]
+    episode = run_demonstration(generate_scene("clean", 3, 1), 3)
+    seen = column(data, "observed.xy_px")
+    truth_px = episode.camera.to_px(episode.truth.xy_m[:, 0])
+    tracked = np.isfinite(seen[:, 0])
+    assert tracked.mean() > 0.5
+    assert np.median(np.linalg.norm(seen[tracked] - truth_px[tracked], axis=1)) < 3.0
+    agree = column(data, "observed.label")[:, 0] == column(data, "truth.label")[:, 0]
+    assert agree.mean() > 0.8
