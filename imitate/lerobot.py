@@ -56,7 +56,7 @@ STATS_PATH = "meta/stats.json"
 TASKS_PATH = "meta/tasks.parquet"
 VIDEO_CODEC = "libx264"
 VIDEO_CRF = 23
-VIDEO_PRESET = "veryfast"
+VIDEO_PRESET = "ultrafast"  # a third of veryfast's CPU, files about twice the size
 IMAGE_STATS_EVERY = 5
 STATS = ("min", "max", "mean", "std", "count")
 
@@ -226,7 +226,6 @@ def write_episode(root: Path, seed: int, schema: Schema, frames: Iterable[Frame]
                                              "success")}
     hist = np.zeros((3, 256), dtype=np.int64)
     sampled = 0
-    offsets = np.array([0, 256, 512], dtype=np.uint16)
 
     def fill(f: Any) -> None:
         encoder = VideoEncoder(f, schema)
@@ -242,8 +241,9 @@ def write_episode(root: Path, seed: int, schema: Schema, frames: Iterable[Frame]
                 raise ImitateError("a LeRobot dataset needs rendered frames (render=True)")
             encoder.add(frame.image)
             if frame.index % IMAGE_STATS_EVERY == 0:
-                codes = (frame.image.reshape(-1, 3) + offsets).ravel()
-                hist[...] += np.bincount(codes, minlength=768).reshape(3, 256)
+                for c in range(3):
+                    counts = cv2.calcHist([frame.image], [c], None, [256], (0, 256))
+                    hist[c] += counts.ravel().astype(np.int64)
                 sampled += 1
             rows["state"].append(frame.state)
             rows["action"].append(frame.action)
