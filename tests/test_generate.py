@@ -176,12 +176,9 @@ def test_out_made_with_other_settings(one_worker: Path, capsys: pytest.CaptureFi
     assert digests(one_worker) == before
 
 
-def test_ray_missing_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture):
-    try:
-        import ray  # noqa: F401
-        pytest.skip("ray is installed")
-    except ImportError:
-        pass
+def test_ray_missing_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture,
+                                 monkeypatch: pytest.MonkeyPatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
     root = tmp_path / "ds"
     code, _, err = run(capsys, *ARGS, "--out", str(root), "--engine", "ray")
     assert code == 2 and len(err.strip().splitlines()) == 1 and ".[ray]" in err
