@@ -149,13 +149,23 @@ class VideoEncoder:
         stream.width, stream.height, stream.pix_fmt = schema.width_px, schema.height_px, "yuv420p"
         stream.codec_context.thread_count = 1
         self._stream = stream
-        self._av = av
+        self._frame = av.VideoFrame(schema.width_px, schema.height_px, "yuv420p")
         self.frames = 0
 
     def add(self, image: np.ndarray) -> None:
         # OpenCV's I420 is BT.601 limited range, what swscale gives, at half its cost here.
-        yuv = cv2.cvtColor(image, cv2.COLOR_RGB2YUV_I420)
-        frame = self._av.VideoFrame.from_ndarray(yuv, format="yuv420p")
+        # One frame buffer, reused: a new one per frame fragments the C heap, and the
+        # process then grows by a frame's size each frame (x264 copies what it is sent).
+        yuv = cv2.cvtColor(image, cv2.COLOR_RGB2YUV_I420).reshape(-1)
+        h, w = image.shape[:2]
+        ends = np.cumsum([h * w, h * w // 4, h * w // 4])
+        parts = [yuv[:ends[0]].reshape(h, w), yuv[ends[0]:ends[1]].reshape(h // 2, w // 2),
+                 yuv[ends[1]:].reshape(h // 2, w // 2)]
+        frame = self._frame
+        frame.make_writable()
+        for plane, part in zip(frame.planes, parts, strict=True):
+            view = np.frombuffer(plane, np.uint8).reshape(plane.height, plane.line_size)
+            view[:, : part.shape[1]] = part
         frame.pts = self.frames
         self._container.mux(self._stream.encode(frame))
         self.frames += 1
