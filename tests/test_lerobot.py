@@ -176,3 +176,31 @@ def test_observe_adds_what_perception_saw(tmp_path: Path):
     assert np.median(np.linalg.norm(seen[tracked] - truth_px[tracked], axis=1)) < 3.0
     agree = column(data, "observed.label")[:, 0] == column(data, "truth.label")[:, 0]
     assert agree.mean() > 0.8
+
+
+GROWTH_SCRIPT = """
+import resource, sys
+from pathlib import Path
+from imitate.cmd_generate import Job, Settings, run_seed
+import av, pyarrow.parquet  # noqa: F401  (their import is not the episode's growth)
+k = int(sys.argv[2])
+before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+row = run_seed(Job(sys.argv[1], Settings("lerobot", "clean", k), 0))
+print(row["frames"], resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before)
+"""
+
+
+def test_memory_does_not_grow_with_episode_length(tmp_path: Path):
+    """The peak grows by what an episode needs at once, not by its length: a 6-item episode
+    (about 1,200 frames, 180 MB of images) raises it within 30 MB of a 1-item one's."""
+    import subprocess
+    import sys
+
+    growth = {}
+    for k in (1, 6):
+        done = subprocess.run([sys.executable, "-c", GROWTH_SCRIPT, str(tmp_path / f"k{k}"),
+                               str(k)], capture_output=True, text=True, check=True)
+        frames, kib = map(int, done.stdout.split())
+        growth[k] = (frames, kib / 1024)
+    assert growth[6][0] > 3 * growth[1][0]
+    assert growth[6][1] - growth[1][1] < 30, growth
