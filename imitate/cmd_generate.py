@@ -24,7 +24,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsed
 from imitate.args import config_option, int_in
 from imitate.summary import print_rows, progress_bar
 from world.engine import ENGINES, MAX_WORKERS, Engine, EngineConfig
-from world.errors import ImitateError, SceneError
+from world.errors import CorruptFile, ImitateError, SceneError
 from world.files import AtomicFiles, check_writable, environment_failure, write_text_atomic
 from world.generate import MAX_OBJECTS, generate_scene
 from world.spec import CameraConfig, SceneSpec
@@ -279,14 +279,22 @@ def _run_rrd(job: Job) -> dict[str, Any]:
 
 
 def read_manifest(root: Path) -> dict[int, dict[str, Any]]:
+    """The manifest's rows by seed; an `ok` row whose file has gone is left out (made again)."""
     path = root / MANIFEST
     if not path.is_file():
         return {}
     rows = {}
-    for line in path.read_text().splitlines():
-        if line.strip():
+    for n, line in enumerate(path.read_text().splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
             row = json.loads(line)
-            rows[int(row["seed"])] = row
+            seed = int(row["seed"])
+        except (ValueError, KeyError, TypeError):
+            raise CorruptFile(f"{str(path)!r} line {n} is not a manifest row; delete the line "
+                              "(its seed is made again) or give a new --out") from None
+        if row.get("status") != "ok" or (root / str(row.get("path"))).is_file():
+            rows[seed] = row
     return rows
 
 

@@ -84,6 +84,23 @@ def test_rerun_skips_done_seeds_and_extends(one_worker: Path, tmp_path: Path,
     assert digests(root) == digests(one_worker)
 
 
+def test_seeds_whose_files_went_are_made_again(one_worker: Path, tmp_path: Path,
+                                               capsys: pytest.CaptureFixture):
+    import shutil
+
+    root = tmp_path / "copy"
+    shutil.copytree(one_worker, root)
+    for p in root.rglob("file-001.*"):
+        p.unlink()
+    code, _, err = run(capsys, *ARGS, "--out", str(root))
+    assert code == 0, err
+    assert digests(root) == digests(one_worker)
+    with (root / "manifest.jsonl").open("a") as f:
+        f.write("not json\n")
+    code, _, err = run(capsys, *ARGS, "--out", str(root))
+    assert code == 2 and "line 4 is not a manifest row" in err
+
+
 def test_resume_after_sigkill(one_worker: Path, tmp_path: Path):
     root = tmp_path / "killed"
     cmd = [sys.executable, "-m", "imitate.cli", *ARGS, "--out", str(root)]
