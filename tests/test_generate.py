@@ -101,18 +101,21 @@ def test_seeds_whose_files_went_are_made_again(one_worker: Path, tmp_path: Path,
     assert code == 2 and "line 4 is not a manifest row" in err
 
 
-def test_resume_after_sigkill(one_worker: Path, tmp_path: Path):
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
+def test_resume_after_an_interrupt(sig: signal.Signals, one_worker: Path, tmp_path: Path):
     root = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "imitate.cli", *ARGS, "--out", str(root)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    cmd = [sys.executable, "-m", "imitate.cli", *ARGS, "--out", str(root), "--workers", "2"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
     first = root / "meta/episodes/chunk-000/file-000.parquet"
     deadline = time.monotonic() + 300
     while not first.exists() and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.05)
     time.sleep(0.5)  # into the second episode's writing
-    os.killpg(proc.pid, signal.SIGKILL)
-    proc.wait()
+    os.killpg(proc.pid, sig)  # the command and its workers, as a terminal's Ctrl-C does
+    _, err = proc.communicate()
+    if sig == signal.SIGINT:
+        assert (proc.returncode, err) == (130, "imitate: interrupted\n")
     assert first.exists()
     for p in root.rglob("*"):  # whatever landed is whole; temp files are hidden
         if p.suffix == ".parquet" and not p.name.startswith("."):

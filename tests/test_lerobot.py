@@ -115,8 +115,12 @@ def test_every_video_frame_decodes_and_matches_the_episode(dataset: Path):
         with av.open(str(path)) as container:
             stream = container.streams.video[0]
             assert stream.codec_context.name == "h264"
-            decoded = [f.to_ndarray(format="rgb24") for f in container.decode(stream)]
+            frames = list(container.decode(stream))
+            decoded = [f.to_ndarray(format="rgb24") for f in frames]
         assert len(decoded) == e["length"]
+        # LeRobot finds frames by timestamp (tolerance 1e-4 s): frame t plays at t / fps
+        np.testing.assert_allclose([f.time for f in frames], np.arange(e["length"]) / 30,
+                                   atol=1e-4)
         assert e["videos/observation.image/to_timestamp"] == pytest.approx(e["length"] / 30)
         episode = run_demonstration(generate_scene("clean", e["seed"], 1), e["seed"])
         assert episode.n_frames == e["length"]
