@@ -134,8 +134,8 @@ def _histogram_stats(hist: np.ndarray, count: int) -> dict[str, list]:
 
 
 class VideoEncoder:
-    """H.264 (libx264, one thread, so the bytes depend on the frames alone) into an open file,
-    frame by frame."""
+    """H.264 (libx264, one thread, so the bytes depend on the frames alone), frame by frame,
+    into the file `f` is open on."""
 
     def __init__(self, f: Any, schema: Schema):
         import av
@@ -183,17 +183,15 @@ class VideoEncoder:
                 container.close()
 
 
-def _verify_video(frames: int) -> Any:
-    def verify(tmp: Path) -> None:
-        import av
+def verify_video(path: Path, frames: int) -> None:
+    """Raise unless the mp4 at `path` indexes `frames` frames."""
+    import av
 
-        with av.open(str(tmp)) as container:
-            got = container.streams.video[0].frames
-        if got != frames:
-            raise EnvironmentFailure(f"{str(tmp)!r} holds {got} video frames, {frames} were "
-                                     "written; check the disk and run again")
-
-    return verify
+    with av.open(str(path)) as container:
+        got = container.streams.video[0].frames
+    if got != frames:
+        raise EnvironmentFailure(f"{str(path)!r} holds {got} video frames, {frames} were "
+                                 "written; check the disk and run again")
 
 
 def _write_parquet(files: AtomicFiles, path: Path, table: Any) -> None:
@@ -263,14 +261,8 @@ def write_episode(root: Path, seed: int, schema: Schema, frames: Iterable[Frame]
             rows["success"].append(frame.success)
         encoder.close()
 
-    rows_written = []
-
-    def verify(tmp: Path) -> None:
-        rows_written.append(len(rows["state"]))
-        _verify_video(len(rows["state"]))(tmp)
-
-    files.write(paths["video"], fill, verify)
-    n = rows_written[0]
+    files.write(paths["video"], fill, lambda tmp: verify_video(tmp, len(rows["state"])))
+    n = len(rows["state"])
     state = np.array(rows["state"], dtype=np.float32).reshape(n, len(schema.state_names))
     action = np.array(rows["action"], dtype=np.float32).reshape(n, len(schema.action_names))
     label = np.array(rows["label"], dtype=np.int8).reshape(n, len(schema.object_names))
