@@ -81,7 +81,8 @@ class Engine:
 
             # spawn: workers start clean, whatever threads (progress bars, torch) this one runs.
             self._pool = ProcessPoolExecutor(
-                self.config.workers, mp_context=multiprocessing.get_context("spawn")
+                self.config.workers, mp_context=multiprocessing.get_context("spawn"),
+                initializer=_leave_interrupts_to_the_driver,
             )
         self._token = _CURRENT.set(self)
         return self
@@ -174,6 +175,14 @@ class Engine:
                 f"tasks done: {type(exc).__name__}); nothing was kept: run the command again"
             ) from None
         return out
+
+
+def _leave_interrupts_to_the_driver() -> None:
+    """A local worker ignores Ctrl-C: the driver stops the pool (running tasks finish, queued
+    ones are dropped), and an idle worker would otherwise print a KeyboardInterrupt traceback."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _probe(address: str) -> None:
