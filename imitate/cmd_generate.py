@@ -71,7 +71,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "seed (--format rrd), with DIR/manifest.jsonl saying what became of each seed. Run it "
         "again to complete an interrupted run.",
     )
-    p.add_argument("--task", choices=TASKS, required=True)
+    p.add_argument("--task", choices=TASKS, required=True, help="the task the hand demonstrates")
     p.add_argument("--seeds", type=seed_range, required=True, metavar="A:B",
                    help="seeds A to B-1, one episode each")
     p.add_argument("--objects", type=int_in(1, MAX_OBJECTS), default=DEFAULT_OBJECTS,
@@ -94,7 +94,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="local worker processes, or Ray tasks (pip install -e \".[ray]\")")
     p.add_argument("--ray-address", default=None, metavar="ADDR",
                    help="a running Ray cluster (host:port, ray://host:port or auto)")
-    p.add_argument("--format", choices=FORMATS, required=True, dest="fmt")
+    p.add_argument("--format", choices=FORMATS, required=True, dest="fmt",
+                   help="lerobot: a LeRobotDataset v3.0; rrd: one Rerun recording per seed")
     p.add_argument("--out", type=Path, required=True, metavar="DIR",
                    help="dataset directory (created; an existing one is completed)")
     p.set_defaults(run=run)
