@@ -13,6 +13,7 @@ import json
 from dataclasses import asdict
 
 import cv2
+import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
@@ -21,7 +22,9 @@ from correspond.learn import IterationRecord
 from correspond.run import Execution, LearnOutcome
 from correspond.search import LOGGED_TREE_NODES, STAY, SearchResult
 from world.errors import ImitateError
-from world.record import recording_id
+from world.record import log_agent_columns, recording_id
+from world.state import action_names, state_names
+from world.tasks import task_named
 
 CONFIG_PATH = "correspond/config"
 INTERNAL_MODEL_PATH = "correspond/internal_model"  # /<k>
@@ -108,6 +111,16 @@ def log_execution(rec: rr.RecordingStream, k: int, execution: Execution) -> None
             raise ImitateError(f"PNG encoding of execution frame {t} failed")
         rec.log(f"{EXECUTION_PATH}/{k}/image",
                 rr.EncodedImage(contents=png.tobytes(), media_type="image/png"))
+    if episode.states is not None and episode.actions is not None:
+        spec, truth = episode.spec, episode.truth
+        task = task_named(spec.task)
+        frames = np.arange(episode.n_frames)
+        indexes = [rr.TimeColumn("frame", sequence=frames),
+                   rr.TimeColumn("time", duration=frames * episode.frame_period_s)]
+        successes = [task.success(spec, truth.xy_m[t, :, 0], truth.bin_index[t]) for t in frames]
+        log_agent_columns(rec, f"{EXECUTION_PATH}/{k}", indexes,
+                          state_names(spec, "pusher"), episode.states, action_names("pusher"),
+                          episode.actions, episode.rewards, np.array(successes))
 
 
 def log_outcome(rec: rr.RecordingStream, outcome: LearnOutcome) -> None:

@@ -22,7 +22,16 @@ from world.camera import CameraModel
 from world.episode import Episode
 from world.errors import ImitateError
 from world.quiet import captured_stderr
-from world.record import BEHAVIOURS_PATH, IMAGE_PATH, OBJECTS_PATH, SCENE_PATH
+from world.record import (
+    ACTION_PATH,
+    BEHAVIOURS_PATH,
+    IMAGE_PATH,
+    OBJECTS_PATH,
+    REWARD_PATH,
+    SCENE_PATH,
+    STATE_PATH,
+    SUCCESS_PATH,
+)
 from world.render import camera_for
 from world.spec import SceneSpec, scene_from_text
 from world.truth import MIN_VISIBLE_FRAC
@@ -372,4 +381,72 @@ def recorded_truth(episode: Episode) -> RecordedTruth:
         agent=truth.agent,
         agent_xy_px=agent_xy,
         behaviour_texts=tuple(() for _ in truth.names),
+    )
+
+
+@dataclass(frozen=True)
+class RecordedAgentData:
+    """The per-frame agent data of a recording (`world.state`'s names and order): T rows of
+    observation.state and action, the task reward and success (0/1) per frame."""
+
+    state_names: tuple[str, ...]
+    states: np.ndarray  # (T, S) float64
+    action_names: tuple[str, ...]
+    actions: np.ndarray  # (T, A) float64
+    rewards: np.ndarray  # (T,)
+    successes: np.ndarray  # (T,) bool
+
+
+def _scalar_rows(batches: list[pa.RecordBatch], n_frames: int, width: int) -> np.ndarray:
+    """(n_frames, width) of a Scalars entity's rows by `frame` (NaN where none was logged)."""
+    out = np.full((n_frames, width), np.nan)
+    for batch in batches:
+        frames, col = frame_numbers(batch), column(batch, "Scalars:scalars")
+        if frames is None or col is None:
+            continue
+        for f, row in zip(frames, col.to_pylist(), strict=True):
+            if row is not None and len(row) == width and 0 <= f < n_frames:
+                out[f] = row
+    return out
+
+
+def read_agent_data(path: str | Path) -> RecordedAgentData:
+    """The `world/state`, `world/action`, `world/reward` and `world/success` scalars of a
+    recording, with the names the `world/episode` summary lists."""
+    import json
+
+    from world.record import EPISODE_PATH
+
+    path = Path(path)
+    stream = open_stream(path)
+    content = [f"/{p}" for p in (STATE_PATH, ACTION_PATH, REWARD_PATH, SUCCESS_PATH,
+                                 EPISODE_PATH)]
+    series: dict[str, list[pa.RecordBatch]] = {}
+    summary = None
+    try:
+        with captured_stderr():
+            chunks = stream.filter(content=content).to_chunks()
+    except (RuntimeError, OSError) as exc:
+        raise _unreadable(path, exc) from None
+    for chunk in chunks:
+        entity = chunk.entity_path.lstrip("/")
+        batch = chunk.to_record_batch()
+        if entity == EPISODE_PATH:
+            text = next((t for t in first_values(column(batch, "TextDocument:text"))
+                         if t is not None), None)
+            summary = json.loads(text) if text is not None else summary
+        else:
+            series.setdefault(entity, []).append(batch)
+    if summary is None or "state_names" not in summary or REWARD_PATH not in series:
+        raise _fail(path, "it holds no per-frame agent data (world/state, world/action, "
+                    "world/reward)", "record it again with this version of `imitate demo`")
+    n = int(summary["frames"])
+    state_names, action_names = tuple(summary["state_names"]), tuple(summary["action_names"])
+    return RecordedAgentData(
+        state_names=state_names,
+        states=_scalar_rows(series.get(STATE_PATH, []), n, len(state_names)),
+        action_names=action_names,
+        actions=_scalar_rows(series.get(ACTION_PATH, []), n, len(action_names)),
+        rewards=_scalar_rows(series[REWARD_PATH], n, 1)[:, 0],
+        successes=_scalar_rows(series.get(SUCCESS_PATH, []), n, 1)[:, 0] > 0.5,
     )

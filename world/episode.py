@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from world.camera import CameraModel
-from world.physics import Physics
+from world.physics import CollisionEvent, Physics
 from world.render import Renderer, apply_effects
 from world.spec import SceneSpec
 from world.state import action_names, action_vector, state_names, state_vector
@@ -38,6 +38,10 @@ class Episode:
     truth: Truth
     success: bool
     timed_out: bool = False  # the script was cut off by run_episode's max_duration_s
+    # Per-frame agent data (`world.state`), as each `Frame` carried it; None where not kept.
+    states: np.ndarray | None = None  # (T, S) float64 observation.state
+    actions: np.ndarray | None = None  # (T, A) float64
+    rewards: np.ndarray | None = None  # (T,) float64 task reward
 
     @property
     def n_frames(self) -> int:
@@ -86,6 +90,8 @@ class Frame:
     reward: float
     success: bool
     done: bool
+    visible_frac: np.ndarray | None = None  # (N,) float32 visible share of each object
+    events: tuple[CollisionEvent, ...] = ()  # collisions that began on the way to this frame
 
 
 class EpisodeStream:
@@ -137,8 +143,10 @@ class EpisodeStream:
         h, w = spec.camera.height_px, spec.camera.width_px
         blank = np.zeros((h, w), dtype=np.uint8)
         period_s = spec.physics.frame_period_s
+        events_seen = 0
 
         def capture() -> dict:
+            nonlocal events_seen
             t = len(labels)
             image = mask = None
             if self._render:
@@ -149,8 +157,11 @@ class EpisodeStream:
                 image = apply_effects(img, spec.camera, self._camera_rng, gain, contrast)
             recorder.record(mask if self._render else blank)
             x_m, bins = physics.xy_m[:, 0].copy(), recorder.rows["bin_index"][-1]
+            events = tuple(physics.events[events_seen:])
+            events_seen = len(physics.events)
             return dict(index=t, time_s=t * period_s, image=image, mask=mask,
                         state=state_vector(physics), label=labels[-1], bin_index=bins,
+                        visible_frac=recorder.rows["visible_frac"][-1], events=events,
                         reward=task.reward(spec, x_m, bins),
                         success=bool(task.success(spec, x_m, bins)))
 
@@ -176,6 +187,29 @@ class EpisodeStream:
         self.timed_out = not script_done
         yield Frame(**pending, action=action_vector(physics), done=True)
 
+    def outcome(self, frames: np.ndarray | None = None, masks: np.ndarray | None = None,
+                states: np.ndarray | None = None, actions: np.ndarray | None = None,
+                rewards: np.ndarray | None = None) -> Episode:
+        """The finished run as an `Episode`; without `frames` it holds none (zero-length
+        arrays), only the truth, so a streaming caller can report on it without the images."""
+        if self.truth is None:
+            raise RuntimeError("the EpisodeStream has not run yet; iterate it first")
+        h, w = self.spec.camera.height_px, self.spec.camera.width_px
+        return Episode(
+            spec=self.spec,
+            seed=self.seed,
+            agent=self.agent or "none",
+            camera=self.camera,
+            frames=np.empty((0, h, w, 3), np.uint8) if frames is None else frames,
+            masks=np.empty((0, h, w), np.uint8) if masks is None else masks,
+            truth=self.truth,
+            success=self.success,
+            timed_out=self.timed_out,
+            states=states,
+            actions=actions,
+            rewards=rewards,
+        )
+
 
 def run_episode(
     spec: SceneSpec,
@@ -196,21 +230,16 @@ def run_episode(
     size = stream.max_frames + 1 if render else 0
     frames = np.empty((size, h, w, 3), dtype=np.uint8)
     masks = np.empty((size, h, w), dtype=np.uint8)
+    states, actions, rewards = [], [], []
     n = 0
     for frame in stream:
         if render:
             frames[frame.index], masks[frame.index] = frame.image, frame.mask
+        states.append(frame.state)
+        actions.append(frame.action)
+        rewards.append(frame.reward)
         n = frame.index + 1
         if progress is not None:
             progress(n)
-    return Episode(
-        spec=stream.spec,
-        seed=seed,
-        agent=agent or "none",
-        camera=stream.camera,
-        frames=frames[:n],
-        masks=masks[:n],
-        truth=stream.truth,
-        success=stream.success,
-        timed_out=stream.timed_out,
-    )
+    return stream.outcome(frames[:n], masks[:n], np.stack(states), np.stack(actions),
+                          np.array(rewards))

@@ -12,8 +12,9 @@ import hashlib
 import json
 import uuid
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -21,14 +22,21 @@ import rerun as rr
 import rerun.blueprint as rrb
 from rerun.chunk import RrdReader
 
-from world.episode import Episode
+from world.camera import CameraModel
+from world.episode import Episode, Frame
 from world.errors import EnvironmentFailure, ImitateError
 from world.files import AtomicFiles
 from world.quiet import captured_stderr
 from world.render import HAND_RGB, PUSHER_RGB, SKY_RGB
-from world.spec import PALETTE_RGB
+from world.physics import CollisionEvent
+from world.spec import PALETTE_RGB, SceneSpec
+from world.state import AGENT_QUANTITIES, OBJECT_QUANTITIES, action_names, state_names
+from world.tasks import task_named
 from world.truth import MIN_VISIBLE_FRAC
 from world.vocabulary import Behaviour
+
+if TYPE_CHECKING:
+    from world.video import VideoEncoder
 
 APPLICATION_ID = "imitate"
 IMAGE_PATH = "camera/image"
@@ -39,6 +47,10 @@ EVENTS_PATH = "world/truth/events"
 PLOTS_PATH = "world/truth/plots"
 SCENE_PATH = "world/scene"
 EPISODE_PATH = "world/episode"
+ACTION_PATH = "world/action"  # one series per world.state.action_names entry
+STATE_PATH = "world/state"  # one series per world.state.state_names entry
+REWARD_PATH = "world/reward"
+SUCCESS_PATH = "world/success"
 _RECORDING_NAMESPACE = uuid.UUID("6f1d6c1e-2f7a-4b8e-9a53-0c4f1f7e5a10")
 
 
@@ -59,111 +71,206 @@ def _set_frame(rec: rr.RecordingStream, frame: int, period_s: float) -> None:
     rec.set_time("time", duration=frame * period_s)
 
 
-def _agent_inside(episode: Episode) -> np.ndarray:
-    """(T,) bool: the agent's centre lies inside the image."""
-    cam = episode.camera
-    uv = cam.to_px(episode.truth.agent_xy_m)
-    return (
-        np.isfinite(uv).all(axis=1)
-        & (uv[:, 0] >= -0.5)
-        & (uv[:, 0] < cam.width_px - 0.5)
-        & (uv[:, 1] >= -0.5)
-        & (uv[:, 1] < cam.height_px - 0.5)
-    )
+def _inside(camera: CameraModel, uv: np.ndarray) -> bool:
+    """The point (u, v) lies inside the image."""
+    return bool(np.isfinite(uv).all() and -0.5 <= uv[0] < camera.width_px - 0.5
+                and -0.5 <= uv[1] < camera.height_px - 0.5)
 
 
-def _log_static(episode: Episode, rec: rr.RecordingStream) -> None:
-    truth = episode.truth
-    n = len(truth.names)
-    classes = [rr.AnnotationInfo(id=0, label="background", color=SKY_RGB)]
-    classes += [
-        rr.AnnotationInfo(id=i + 1, label=name, color=PALETTE_RGB[colour])
-        for i, (name, colour) in enumerate(zip(truth.names, truth.colours, strict=True))
-    ]
-    if truth.agent != "none":
-        agent_rgb = HAND_RGB if truth.agent == "hand" else PUSHER_RGB
-        classes.append(rr.AnnotationInfo(id=n + 1, label=truth.agent, color=agent_rgb))
-    rec.log(MASKS_PATH, rr.AnnotationContext(classes), static=True)
-    rec.log(SCENE_PATH, rr.TextDocument(episode.spec.to_json(), media_type="text/plain"),
-            static=True)
-    summary = {
-        "task": episode.spec.task,
-        "seed": episode.seed,
-        "agent": episode.agent,
-        "frames": episode.n_frames,
-        "frame_period_s": episode.frame_period_s,
-        "duration_s": episode.duration_s,
-        "success": episode.success,
-    }
-    rec.log(EPISODE_PATH, rr.TextDocument(json.dumps(summary, indent=2, sort_keys=True),
-                                          media_type="text/plain"), static=True)
-    for name, colour in zip(truth.names, truth.colours, strict=True):
-        for axis in ("x_m", "y_m"):
-            rec.log(f"{PLOTS_PATH}/{name}/{axis}",
-                    rr.SeriesLines(names=f"{name} {axis}", colors=PALETTE_RGB[colour]),
-                    static=True)
+def _behaviour_text(name: str, label: int, xy_m: np.ndarray, v_mps: np.ndarray) -> str:
+    x, y = xy_m
+    vx, vy = v_mps
+    return f"{Behaviour(label).name}: {name} at ({x:.3f}, {y:.3f}) m, v ({vx:.2f}, {vy:.2f}) m/s"
 
 
-def _log_plots(episode: Episode, rec: rr.RecordingStream) -> None:
-    """Truth x and y of every object, one column send per series."""
-    truth = episode.truth
-    frames = np.arange(episode.n_frames)
-    indexes = [
-        rr.TimeColumn("frame", sequence=frames),
-        rr.TimeColumn("time", duration=frames * episode.frame_period_s),
-    ]
-    for i, name in enumerate(truth.names):
-        for k, axis in enumerate(("x_m", "y_m")):
-            rec.send_columns(f"{PLOTS_PATH}/{name}/{axis}", indexes=indexes,
-                             columns=rr.Scalars.columns(scalars=truth.xy_m[:, i, k]))
+class EpisodeLogger:
+    """Logs an episode frame by frame as its `Frame`s come (frames, masks, truth points,
+    behaviour changes, collisions), then at `finish` the columns (truth plots, the agent's
+    per-frame action and observation.state, reward, success) and the episode summary.
 
+    Only small per-frame rows (state, action, reward) are kept until `finish`: memory does not
+    grow with the images. `rec` is an explicit stream; the logger only reads what it is given.
+    """
 
-def _behaviour_text(episode: Episode, t: int, i: int) -> str:
-    truth = episode.truth
-    label = Behaviour(int(truth.label[t, i])).name
-    x, y = truth.xy_m[t, i]
-    vx, vy = truth.v_mps[t, i]
-    return f"{label}: {truth.names[i]} at ({x:.3f}, {y:.3f}) m, v ({vx:.2f}, {vy:.2f}) m/s"
+    def __init__(self, rec: rr.RecordingStream, spec: SceneSpec, seed: int, agent: str,
+                 camera: CameraModel, video: VideoEncoder | None = None):
+        self.rec, self.spec, self.seed, self.agent, self.camera = rec, spec, seed, agent, camera
+        self.video = video
+        self.names = tuple(o.name for o in spec.objects)
+        self.colours = [PALETTE_RGB[o.colour] for o in spec.objects]
+        self.state_names = state_names(spec, None if agent == "none" else agent)
+        self.action_names = action_names(None if agent == "none" else agent)
+        self._offset = 0 if agent == "none" else len(AGENT_QUANTITIES)
+        self._states: list[np.ndarray] = []
+        self._actions: list[np.ndarray] = []
+        self._rewards: list[float] = []
+        self._successes: list[bool] = []
+        self._last_label: np.ndarray | None = None
+        self._log_static()
 
+    def _log_static(self) -> None:
+        rec, n = self.rec, len(self.names)
+        classes = [rr.AnnotationInfo(id=0, label="background", color=SKY_RGB)]
+        classes += [rr.AnnotationInfo(id=i + 1, label=name, color=colour)
+                    for i, (name, colour) in enumerate(zip(self.names, self.colours, strict=True))]
+        if self.agent != "none":
+            agent_rgb = HAND_RGB if self.agent == "hand" else PUSHER_RGB
+            classes.append(rr.AnnotationInfo(id=n + 1, label=self.agent, color=agent_rgb))
+        rec.log(MASKS_PATH, rr.AnnotationContext(classes), static=True)
+        rec.log(SCENE_PATH, rr.TextDocument(self.spec.to_json(), media_type="text/plain"),
+                static=True)
+        for name, colour in zip(self.names, self.colours, strict=True):
+            for axis in ("x_m", "y_m"):
+                rec.log(f"{PLOTS_PATH}/{name}/{axis}",
+                        rr.SeriesLines(names=f"{name} {axis}", colors=colour), static=True)
+        if self.video is not None:
+            rec.log(IMAGE_PATH, self.video.header(), static=True)
 
-def log_episode(episode: Episode, rec: rr.RecordingStream) -> None:
-    """Log frames, masks, truth points, behaviour changes, collisions, plots and the scene."""
-    truth = episode.truth
-    names = truth.names
-    period_s = episode.frame_period_s
-    colours = [PALETTE_RGB[c] for c in truth.colours]
-    uv = episode.camera.to_px(truth.xy_m)
-    visible = truth.visible_frac >= MIN_VISIBLE_FRAC
-    agent = truth.agent
-    agent_uv = episode.camera.to_px(truth.agent_xy_m)
-    agent_inside = _agent_inside(episode) if agent != "none" else np.zeros(episode.n_frames, bool)
-    events_by_frame: dict[int, list] = {}
-    for event in truth.events:
-        events_by_frame.setdefault(event.frame, []).append(event)
+    def _object(self, state: np.ndarray, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """Object i's centre and velocity from an observation.state vector."""
+        k = self._offset + i * len(OBJECT_QUANTITIES)
+        return state[k : k + 2], state[k + 3 : k + 5]
 
-    _log_static(episode, rec)
-    for t in range(episode.n_frames):
-        _set_frame(rec, t, period_s)
-        ok, png = cv2.imencode(".png", cv2.cvtColor(episode.frames[t], cv2.COLOR_RGB2BGR))
-        if not ok:
-            raise ImitateError(f"PNG encoding of frame {t} failed")
-        rec.log(IMAGE_PATH, rr.EncodedImage(contents=png.tobytes(), media_type="image/png"))
-        rec.log(MASKS_PATH, rr.SegmentationImage(episode.masks[t], opacity=0.35))
-        for i, name in enumerate(names):
-            if visible[t, i]:
-                rec.log(f"{OBJECTS_PATH}/{name}",
-                        rr.Points2D([uv[t, i]], labels=[name], colors=[colours[i]]))
-            if t == 0 or truth.label[t, i] != truth.label[t - 1, i]:
-                rec.log(f"{BEHAVIOURS_PATH}/{name}",
-                        rr.TextLog(_behaviour_text(episode, t, i), level=rr.TextLogLevel.INFO))
-        if agent_inside[t]:
-            rec.log(f"{OBJECTS_PATH}/{agent}", rr.Points2D([agent_uv[t]], labels=[agent]))
-        for event in events_by_frame.get(t, ()):
+    def log_frame(self, frame: Frame) -> None:
+        rec, t = self.rec, frame.index
+        _set_frame(rec, t, self.spec.physics.frame_period_s)
+        if self.video is not None:
+            for sample in self.video.encode(frame.image):
+                rec.log(IMAGE_PATH, rr.VideoStream.from_fields(sample=sample))
+        else:
+            ok, png = cv2.imencode(".png", cv2.cvtColor(frame.image, cv2.COLOR_RGB2BGR))
+            if not ok:
+                raise ImitateError(f"PNG encoding of frame {t} failed")
+            rec.log(IMAGE_PATH, rr.EncodedImage(contents=png.tobytes(), media_type="image/png"))
+        rec.log(MASKS_PATH, rr.SegmentationImage(frame.mask, opacity=0.35))
+        visible = frame.visible_frac >= MIN_VISIBLE_FRAC
+        for i, name in enumerate(self.names):
+            xy, v = self._object(frame.state, i)
+            if visible[i]:
+                rec.log(f"{OBJECTS_PATH}/{name}", rr.Points2D(
+                    [self.camera.to_px(xy)], labels=[name], colors=[self.colours[i]]))
+            label = int(frame.label[i])
+            if self._last_label is None or label != self._last_label[i]:
+                rec.log(f"{BEHAVIOURS_PATH}/{name}", rr.TextLog(
+                    _behaviour_text(name, label, xy, v), level=rr.TextLogLevel.INFO))
+        if self.agent != "none":
+            agent_uv = self.camera.to_px(frame.state[:2])
+            if _inside(self.camera, agent_uv):
+                rec.log(f"{OBJECTS_PATH}/{self.agent}",
+                        rr.Points2D([agent_uv], labels=[self.agent]))
+        for event in frame.events:
             rec.log(EVENTS_PATH, rr.TextLog(
                 f"collision: {event.a} with {event.b} at {event.normal_speed_mps:.2f} m/s",
                 level=rr.TextLogLevel.INFO,
             ))
-    _log_plots(episode, rec)
+        self._last_label = frame.label
+        self._states.append(frame.state)
+        self._actions.append(frame.action)
+        self._rewards.append(frame.reward)
+        self._successes.append(frame.success)
+
+    def finish(self, success: bool) -> None:
+        """The columns and the summary, once the last frame is logged (`success`: the
+        episode's outcome)."""
+        rec = self.rec
+        if self.video is not None:
+            for sample in self.video.close():
+                rec.log(IMAGE_PATH, rr.VideoStream.from_fields(sample=sample))
+        n_frames = len(self._states)
+        period_s = self.spec.physics.frame_period_s
+        frames = np.arange(n_frames)
+        indexes = [
+            rr.TimeColumn("frame", sequence=frames),
+            rr.TimeColumn("time", duration=frames * period_s),
+        ]
+        states = np.stack(self._states)
+        for i, name in enumerate(self.names):
+            k = self._offset + i * len(OBJECT_QUANTITIES)
+            for j, axis in enumerate(("x_m", "y_m")):
+                rec.send_columns(f"{PLOTS_PATH}/{name}/{axis}", indexes=indexes,
+                                 columns=rr.Scalars.columns(scalars=states[:, k + j]))
+        log_agent_columns(rec, "world", indexes, self.state_names, states, self.action_names,
+                          np.stack(self._actions), np.array(self._rewards),
+                          np.array(self._successes))
+        summary = {
+            "task": self.spec.task,
+            "seed": self.seed,
+            "agent": self.agent,
+            "frames": n_frames,
+            "frame_period_s": period_s,
+            "duration_s": (n_frames - 1) * period_s,
+            "success": success,
+            "state_names": list(self.state_names),
+            "action_names": list(self.action_names),
+        }
+        rec.log(EPISODE_PATH, rr.TextDocument(json.dumps(summary, indent=2, sort_keys=True),
+                                              media_type="text/plain"), static=True)
+
+
+def log_agent_columns(rec: rr.RecordingStream, base: str, indexes: list, state_names: tuple,
+                      states: np.ndarray, action_names: tuple, actions: np.ndarray,
+                      rewards: np.ndarray, successes: np.ndarray) -> None:
+    """Per-frame agent data under `base`, one column send each on `indexes`: `<base>/state`
+    (S scalars a frame, one series per `state_names` entry, named so in the viewer),
+    `<base>/action` (A scalars a frame), `<base>/reward` and `<base>/success` (0/1). One entity
+    per vector keeps the file small: per-name entities would repeat both time columns per
+    name, tripling what the data costs on disk."""
+    for path, names, values in (("state", state_names, states), ("action", action_names, actions)):
+        if not names:
+            continue
+        rec.log(f"{base}/{path}", rr.SeriesLines(names=list(names)), static=True)
+        rec.send_columns(f"{base}/{path}", indexes=indexes,
+                         columns=rr.Scalars.columns(scalars=np.asarray(values, np.float64)))
+    rec.send_columns(f"{base}/reward", indexes=indexes,
+                     columns=rr.Scalars.columns(scalars=np.asarray(rewards, np.float64)))
+    rec.send_columns(f"{base}/success", indexes=indexes,
+                     columns=rr.Scalars.columns(scalars=np.asarray(successes, np.float64)))
+
+
+def episode_frames(episode: Episode) -> Iterator[Frame]:
+    """An `Episode` held in memory, frame by frame as its `EpisodeStream` yielded it (state
+    read from the truth where the episode did not keep it)."""
+    truth = episode.truth
+    n = episode.n_frames
+    states = episode.states
+    if states is None:
+        rows = np.concatenate([truth.xy_m, truth.angle_rad[..., None], truth.v_mps,
+                               truth.omega_radps[..., None]], axis=2).reshape(n, -1)
+        agent = ([truth.agent_xy_m, truth.agent_v_mps] if truth.agent != "none" else [])
+        states = np.concatenate([*agent, rows], axis=1)
+    actions = episode.actions if episode.actions is not None else np.zeros((n, 0))
+    task = task_named(episode.spec.task)
+    events: dict[int, list[CollisionEvent]] = {}
+    for event in truth.events:
+        events.setdefault(event.frame, []).append(event)
+    for t in range(n):
+        x_m, bins = truth.xy_m[t, :, 0], truth.bin_index[t]
+        reward = (float(episode.rewards[t]) if episode.rewards is not None
+                  else task.reward(episode.spec, x_m, bins))
+        yield Frame(index=t, time_s=t * episode.frame_period_s, image=episode.frames[t],
+                    mask=episode.masks[t], state=states[t], action=actions[t],
+                    label=truth.label[t], bin_index=bins, reward=reward,
+                    success=bool(task.success(episode.spec, x_m, bins)), done=t == n - 1,
+                    visible_frac=truth.visible_frac[t], events=tuple(events.get(t, ())))
+
+
+def log_frames(frames: Iterable[Frame], rec: rr.RecordingStream, spec: SceneSpec, seed: int,
+               agent: str, camera: CameraModel, success: Callable[[], bool],
+               video: VideoEncoder | None = None) -> None:
+    """Log a stream of frames as they come (`EpisodeLogger`); `success` is asked once the
+    last frame has been logged."""
+    logger = EpisodeLogger(rec, spec, seed, agent, camera, video)
+    for frame in frames:
+        logger.log_frame(frame)
+    logger.finish(success())
+
+
+def log_episode(episode: Episode, rec: rr.RecordingStream, video: VideoEncoder | None = None
+                ) -> None:
+    """Log frames, masks, truth points, behaviour changes, collisions, plots, the agent's
+    per-frame data and the scene of an episode held in memory."""
+    log_frames(episode_frames(episode), rec, episode.spec, episode.seed, episode.agent,
+               episode.camera, lambda: episode.success, video)
 
 
 def default_blueprint(names: tuple[str, ...]) -> rrb.Blueprint:
