@@ -21,12 +21,13 @@ from imitate.args import (
     output_path,
 )
 from imitate.summary import print_rows, progress_bar
-from world.demonstrator import run_demonstration
-from world.episode import Episode
+from world.demonstrator import demonstration_script, run_demonstration
+from world.episode import Episode, EpisodeStream
 from world.errors import ImitateError, TaskFailed
 from world.files import AtomicFiles, check_writable
 from world.generate import MAX_OBJECTS, generate_scene
-from world.record import log_episode, recording_id_for, save_episode, write_recording
+from world.hand import time_limit_s
+from world.record import log_episode, recording_id_for, save_stream, write_recording
 from world.spec import CameraConfig, SceneSpec, load_scene
 from world.tasks import TASKS
 from world.visuals import VISUALS, with_visuals
@@ -207,22 +208,28 @@ def run(args: argparse.Namespace) -> int:
         MofNCompleteColumn(),
         TimeElapsedColumn(),
     ) as bar:
-        job = bar.add_task("simulate frames", total=None)
-        start = time.perf_counter()
-        episode = run_demonstration(spec, args.seed,
-                                    progress=lambda n: bar.update(job, completed=n))
-        wall_s = time.perf_counter() - start
-        bar.update(job, total=episode.n_frames, completed=episode.n_frames)
         observed = match = None
+        start = time.perf_counter()
         if args.observe or args.match:
+            job = bar.add_task("simulate frames", total=None)
+            episode = run_demonstration(spec, args.seed,
+                                        progress=lambda n: bar.update(job, completed=n))
+            wall_s = time.perf_counter() - start
+            bar.update(job, total=episode.n_frames, completed=episode.n_frames)
             bar.add_task("perceive and match frames" if args.match else "perceive frames",
                          total=None)
             observed, match = observe_episode(
                 episode, args.out, matcher(args, episode) if args.match else None,
                 args.perception, args.weights, files)
         else:
-            bar.add_task("write recording", total=None)
-            save_episode(episode, args.out, files)
+            # Each frame is encoded into the recording as it is made: memory stays flat.
+            job = bar.add_task("simulate and record frames", total=None)
+            stream = EpisodeStream(spec, "hand", demonstration_script, args.seed,
+                                   max_duration_s=time_limit_s(spec))
+            episode = save_stream(stream, args.out, files,
+                                  progress=lambda n: bar.update(job, completed=n))
+            wall_s = time.perf_counter() - start
+            bar.update(job, total=episode.n_frames, completed=episode.n_frames)
         report = report_of(episode, str(args.out), wall_s)
         if observed is not None:
             report["observe"] = observed
@@ -250,7 +257,8 @@ def print_summary(report: dict[str, Any], report_path: Path | None) -> None:
         ("frames", f"{report['frames']} ({report['duration_s']:.2f} s of simulated time)"),
         ("objects in a bin", f"{in_bin} of {report['objects']}"),
         ("success", "[green]yes[/]" if report["success"] else "[red]no[/]"),
-        ("speed", f"{report['frames_per_second']:.0f} frames/s (simulate, render, truth)"),
+        ("speed", f"{report['frames_per_second']:.0f} frames/s (simulate, render, truth"
+                  f"{')' if 'observe' in report else ', record)'}"),
         ("recording", escape(report["out"])),
         ("view it with", escape(f"rerun {report['out']}")),
     ]

@@ -15,7 +15,7 @@ from world.demonstrator import run_demonstration
 from world.episode import Episode
 from world.generate import generate_scene
 from world.physics import Physics
-from world.record import save_episode
+from world.record import FLUSH_FRAMES, save_episode
 from world.state import action_names, state_names
 from world.tasks import task_named
 
@@ -78,3 +78,12 @@ def test_replaying_the_recorded_commands_reproduces_the_trajectory(demo):
     assert np.abs(np.array(replayed) - recorded).max() < REPLAY_TOL_M
     # The item travelled (carried by the hand), so the comparison is not of a still world.
     assert np.abs(recorded[-1, 2:] - recorded[0, 2:]).max() > 0.1
+
+
+def test_a_recording_flushed_mid_episode_holds_every_frame_once(demo):
+    episode, path = demo
+    assert episode.n_frames > 3 * FLUSH_FRAMES  # the stream was flushed several times
+    recorded = read_recording(path)
+    np.testing.assert_array_equal(recorded.frames, episode.frames)
+    data = read_agent_data(path)
+    assert np.isfinite(data.states).all() and np.isfinite(data.actions).all()

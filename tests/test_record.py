@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
-from world.episode import Episode, run_episode
+from world.episode import Episode, EpisodeStream, run_episode
 from world.errors import ImitateError
-from world.record import save_episode
+from world.record import save_episode, save_stream
 from world.spec import ArenaSpec, BinSpec, HandSpec, ObjectSpec, SceneSpec
 from world.vocabulary import Behaviour
 
@@ -229,3 +229,15 @@ def test_save_replaces_an_existing_file_atomically(episode: Episode, tmp_path: P
     save_episode(episode, target)
     assert target.stat().st_size > 1000
     assert [p.name for p in tmp_path.iterdir()] == ["episode.rrd"]
+
+
+def test_a_streamed_episode_gives_the_recording_of_the_episode_in_memory(saved: Path,
+                                                                        tmp_path: Path):
+    stream = EpisodeStream(scene(), "hand", lift_away, 0, max_duration_s=1.5)
+    seen: list[int] = []
+    outcome = save_stream(stream, tmp_path / "streamed.rrd", progress=seen.append)
+    assert seen == list(range(1, outcome.n_frames + 1))
+    assert outcome.frames.shape[0] == 0 and outcome.truth.n_frames == outcome.n_frames
+    same = compare(saved, tmp_path / "streamed.rrd")
+    assert same.returncode == 0, same.stdout[-2000:] + same.stderr[-2000:]
+

@@ -14,7 +14,7 @@ import uuid
 import warnings
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import IO, TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -23,7 +23,7 @@ import rerun.blueprint as rrb
 from rerun.chunk import RrdReader
 
 from world.camera import CameraModel
-from world.episode import Episode, Frame
+from world.episode import Episode, EpisodeStream, Frame
 from world.errors import EnvironmentFailure, ImitateError
 from world.files import AtomicFiles
 from world.quiet import captured_stderr
@@ -51,6 +51,7 @@ ACTION_PATH = "world/action"  # one series per world.state.action_names entry
 STATE_PATH = "world/state"  # one series per world.state.state_names entry
 REWARD_PATH = "world/reward"
 SUCCESS_PATH = "world/success"
+FLUSH_FRAMES = 256  # frames between flushes of a recording stream (see OrderedStream)
 _RECORDING_NAMESPACE = uuid.UUID("6f1d6c1e-2f7a-4b8e-9a53-0c4f1f7e5a10")
 
 
@@ -60,10 +61,15 @@ def recording_id(*parts: object) -> str:
     return str(uuid.uuid5(_RECORDING_NAMESPACE, "/".join(str(p) for p in parts)))
 
 
+def recording_id_of(spec: SceneSpec, seed: int, agent: str) -> str:
+    """A recording id fixed by task, seed, agent and scene: same run, same id."""
+    scene_sha = hashlib.sha256(spec.to_json().encode()).hexdigest()[:16]
+    return recording_id(spec.task, seed, agent, scene_sha)
+
+
 def recording_id_for(episode: Episode) -> str:
-    """A recording id fixed by task, seed and scene: same run, same id."""
-    scene_sha = hashlib.sha256(episode.spec.to_json().encode()).hexdigest()[:16]
-    return recording_id(episode.spec.task, episode.seed, episode.agent, scene_sha)
+    """`recording_id_of` an episode."""
+    return recording_id_of(episode.spec, episode.seed, episode.agent)
 
 
 def _set_frame(rec: rr.RecordingStream, frame: int, period_s: float) -> None:
@@ -323,23 +329,31 @@ class OrderedStream:
     and graph edges) came out either way round, and plain `rerun rrd compare` told two
     same-seed recordings apart. This flushes after every static row (they are few, and come
     first) and before an entity gets a second kind of temporal row, so each entity has one
-    bucket at every flush and the order is fixed."""
+    bucket at every flush and the order is fixed. It also flushes at every `FLUSH_FRAMES`th
+    frame (a fixed point, so the chunks are the same run after run), which sends the rows
+    logged so far to the sink: a recording is held `FLUSH_FRAMES` frames at a time, not
+    whole."""
 
     def __init__(self, rec: rr.RecordingStream):
         self._rec = rec
         self._timelines: frozenset[str] = frozenset()
         self._pending: dict[str, tuple] = {}
 
+    def _flush(self) -> None:
+        self._rec.flush()
+        self._pending.clear()
+
     def __getattr__(self, name: str):
         return getattr(self._rec, name)
 
     def _before(self, entity_path: str, kind: tuple) -> None:
         if self._pending.get(entity_path, kind) != kind:
-            self._rec.flush()
-            self._pending.clear()
+            self._flush()
         self._pending[entity_path] = kind
 
     def set_time(self, timeline: str, **kwargs) -> None:
+        if timeline == "frame" and kwargs.get("sequence", 1) % FLUSH_FRAMES == 0:
+            self._flush()
         self._timelines |= {timeline}
         self._rec.set_time(timeline, **kwargs)
 
@@ -354,8 +368,7 @@ class OrderedStream:
     def log(self, entity_path: str, *args, static: bool = False, **kwargs) -> None:
         if static:
             self._rec.log(entity_path, *args, static=True, **kwargs)
-            self._rec.flush()
-            self._pending.clear()
+            self._flush()
             return
         self._before(entity_path, ("temporal", self._timelines, _components(args)))
         self._rec.log(entity_path, *args, **kwargs)
@@ -366,16 +379,18 @@ class OrderedStream:
         self._rec.send_columns(entity_path, indexes, columns, **kwargs)
 
 
-def encode_recording(
+def stream_recording(
+    path: Path,
     recording_id: str,
     name: str,
     blueprint: rrb.Blueprint,
     log: Callable[[rr.RecordingStream], None],
-) -> bytes:
-    """The bytes of one recording (.rrd, footer included): `log` fills an explicit stream
-    whose batcher is NEVER, encoded in memory so that the file is written by the project's
-    own writer, where a full disk is an error and not a Rust log line. Raises `ImitateError`
-    if Rerun is disabled (RERUN=off) or produced nothing."""
+) -> None:
+    """Encode one recording (.rrd, footer included) into the file at `path` as it is logged:
+    `log` fills an explicit stream whose batcher is NEVER, saved to `path` and flushed there
+    every `FLUSH_FRAMES` frames, so memory does not grow with the recording. Rerun reports a
+    failed write only as a log line, so the caller reads the file back (`verify_recording`).
+    Raises `ImitateError` if Rerun is disabled (RERUN=off)."""
     with captured_stderr():  # Rerun's own warnings (e.g. when disabled) are not the user's
         rec = rr.RecordingStream(
             application_id=APPLICATION_ID,
@@ -383,30 +398,21 @@ def encode_recording(
             batcher_config=rr.ChunkBatcherConfig.NEVER(),
         )
         enabled = rec.is_enabled()
-        data = _encode(rec, blueprint, name, log) if enabled else b""
+        if enabled:
+            rec.save(path)
+            try:
+                rec.send_blueprint(blueprint, make_active=False, make_default=True)
+                rec.send_recording_name(name)
+                log(OrderedStream(rec))
+                rec.flush()
+            finally:
+                rec.disconnect()
         del rec  # dropped here, where its last words are captured
     if not enabled:
         raise ImitateError(
             "the recording was not written: Rerun is disabled. The environment variable "
             "RERUN=off disables saving; unset it and run again"
         )
-    if not data:
-        raise ImitateError("the recording was not written: Rerun produced nothing; check that "
-                           "the environment does not disable Rerun (RERUN=off) and run again")
-    return data
-
-
-def _encode(rec: rr.RecordingStream, blueprint: rrb.Blueprint, name: str,
-            log: Callable[[rr.RecordingStream], None]) -> bytes:
-    stream = rec.binary_stream()
-    try:
-        rec.send_blueprint(blueprint, make_active=False, make_default=True)
-        rec.send_recording_name(name)
-        log(OrderedStream(rec))
-        data = stream.read(flush=True) or b""
-    finally:
-        rec.disconnect()
-    return data + (stream.read(flush=False) or b"")
 
 
 def verify_recording(path: Path) -> None:
@@ -435,8 +441,8 @@ def write_recording(
     log: Callable[[rr.RecordingStream], None],
     files: AtomicFiles | None = None,
 ) -> Path:
-    """Write one recording to `path` through the project's atomic writer: encoded in memory
-    (`encode_recording`), written to a temp file beside `path`, fsynced, read back
+    """Write one recording to `path` through the project's atomic writer: encoded into a
+    temp file beside `path` as it is logged (`stream_recording`), fsynced, read back
     (`verify_recording`) and renamed into place -- with the other files of `files` when given
     (both or neither), else at once. Equal data gives equal files."""
     path = Path(path)
@@ -446,19 +452,21 @@ def write_recording(
         raise ImitateError(
             f"directory {str(path.parent)!r} for the recording does not exist; create it first"
         )
-    data = encode_recording(recording_id, name, blueprint, log)
+    def fill(out: IO[bytes]) -> None:
+        # Rerun writes the temp file itself, by name (the same inode `out` opened).
+        stream_recording(Path(out.name), recording_id, name, blueprint, log)
 
     def verify(tmp: Path) -> None:
-        if tmp.stat().st_size != len(data):
-            raise EnvironmentFailure(f"the recording written to {str(tmp)!r} has "
-                                     f"{tmp.stat().st_size} of {len(data)} bytes; check the "
-                                     "disk and run again")
+        if tmp.stat().st_size == 0:
+            raise ImitateError("the recording was not written: Rerun produced nothing; check "
+                               "that the environment does not disable Rerun (RERUN=off) and "
+                               "run again")
         verify_recording(tmp)
 
     if files is not None:
-        return files.write(path, lambda f: f.write(data), verify)
+        return files.write(path, fill, verify)
     with AtomicFiles() as one:
-        return one.write(path, lambda f: f.write(data), verify)
+        return one.write(path, fill, verify)
 
 
 def save_episode(episode: Episode, path: str | Path, files: AtomicFiles | None = None) -> Path:
@@ -471,3 +479,29 @@ def save_episode(episode: Episode, path: str | Path, files: AtomicFiles | None =
         lambda rec: log_episode(episode, rec),
         files,
     )
+
+
+def save_stream(stream: EpisodeStream, path: str | Path, files: AtomicFiles | None = None,
+                progress: Callable[[int], None] | None = None,
+                video: VideoEncoder | None = None) -> Episode:
+    """Run `stream` into a recording at `path` frame by frame, each frame encoded as it comes
+    and never all held (see `write_recording`), the same recording `save_episode` writes of
+    the same run. Returns the run's `Episode` without its frames (truth and outcome only)."""
+    agent = stream.agent or "none"
+
+    def frames() -> Iterator[Frame]:
+        for frame in stream:
+            yield frame
+            if progress is not None:
+                progress(frame.index + 1)
+
+    write_recording(
+        path,
+        recording_id_of(stream.spec, stream.seed, agent),
+        f"{stream.spec.task} seed {stream.seed}",
+        default_blueprint(tuple(o.name for o in stream.spec.objects)),
+        lambda rec: log_frames(frames(), rec, stream.spec, stream.seed, agent, stream.camera,
+                               lambda: stream.success, video),
+        files,
+    )
+    return stream.outcome()
