@@ -35,6 +35,7 @@ from world.visuals import VISUALS, with_visuals
 if TYPE_CHECKING:
     from correspond.match_log import Match
     from observe.pipeline import Observation
+    from world.video import VideoEncoder
 
 DEFAULT_OBJECTS = 3
 DEFAULT_MATCH_ITERATIONS = 30
@@ -84,9 +85,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                                       "iterations"), default=None, metavar="M",
                    help="with --match: at most M learning iterations, stopping at the first with "
                    f"reward 0 (default {DEFAULT_MATCH_ITERATIONS})")
+    p.add_argument("--video", action="store_true",
+                   help="store the camera frames as H.264 video (PyAV, libx264) instead of one "
+                   "PNG per frame: a --noise 8 recording shrinks ~20x; perception (--observe, "
+                   "`imitate observe`) reads the decoded frames")
     add_model_arguments(p)
     add_perception_arguments(p)
     p.set_defaults(run=run)
+
+
+def video_encoder(args: argparse.Namespace, spec: SceneSpec) -> VideoEncoder | None:
+    """The H.264 encoder `--video` asks for, at the scene's image size and frame rate."""
+    if not args.video:
+        return None
+    from world.video import VideoEncoder
+
+    return VideoEncoder(spec.camera.width_px, spec.camera.height_px,
+                        spec.physics.frame_rate_hz)
 
 
 def scene_for(args: argparse.Namespace) -> SceneSpec:
@@ -149,26 +164,38 @@ def report_of(episode: Episode, out: str, wall_s: float) -> dict[str, Any]:
 def observe_episode(episode: Episode, out: Path,
                     match_with: Callable[[Observation], Match] | None = None,
                     perception: str = "auto", weights: Path | None = None,
-                    files: AtomicFiles | None = None) -> tuple[dict[str, Any], Match | None]:
+                    files: AtomicFiles | None = None, video: VideoEncoder | None = None
+                    ) -> tuple[dict[str, Any], Match | None]:
     """Perceive the episode's frames, score them against its truth as a recording holds it,
     optionally match the observed demonstration (`match_with`), and write it all into one
     recording (with the other `files`, when given); returns the observe report keys and the
-    match."""
+    match. With `video` the frames are stored as H.264 and perception sees them as a reader
+    of the recording will: decoded."""
     from correspond.match_log import log_match, match_layout
     from imitate.cmd_observe import observe_report
     from observe.io import recorded_truth
     from observe.log import log_observation, observe_blueprint
     from observe.pipeline import observe_frames, score, truth_alignment
 
-    obs = observe_frames(episode.frames, episode.camera, episode.frame_period_s, perception,
-                         weights)
+    outputs: list[list[tuple[int, bytes]]] = []
+    if video is not None:
+        import numpy as np
+
+        from world.video import EncodedVideo, decode_h264
+
+        outputs = [video.encode(frame) for frame in episode.frames] + [video.close()]
+        seen = np.stack(decode_h264(sample for out in outputs for _, sample in out))
+    else:
+        seen = episode.frames
+    obs = observe_frames(seen, episode.camera, episode.frame_period_s, perception, weights)
+    del seen
     truth = recorded_truth(episode)
     scores = score(obs, truth.xy_px, truth.labels)
     alignment = truth_alignment(obs, truth.xy_px)
     match = match_with(obs) if match_with is not None else None
 
     def log(rec) -> None:
-        log_episode(episode, rec)
+        log_episode(episode, rec, EncodedVideo(outputs) if video is not None else None)
         log_observation(rec, obs, scores, alignment)
         if match is not None:
             rec.reset_time()
@@ -220,17 +247,19 @@ def run(args: argparse.Namespace) -> int:
                          total=None)
             observed, match = observe_episode(
                 episode, args.out, matcher(args, episode) if args.match else None,
-                args.perception, args.weights, files)
+                args.perception, args.weights, files, video_encoder(args, spec))
         else:
             # Each frame is encoded into the recording as it is made: memory stays flat.
             job = bar.add_task("simulate and record frames", total=None)
             stream = EpisodeStream(spec, "hand", demonstration_script, args.seed,
                                    max_duration_s=time_limit_s(spec))
             episode = save_stream(stream, args.out, files,
-                                  progress=lambda n: bar.update(job, completed=n))
+                                  progress=lambda n: bar.update(job, completed=n),
+                                  video=video_encoder(args, spec))
             wall_s = time.perf_counter() - start
             bar.update(job, total=episode.n_frames, completed=episode.n_frames)
         report = report_of(episode, str(args.out), wall_s)
+        report["video"] = args.video
         if observed is not None:
             report["observe"] = observed
         if match is not None:

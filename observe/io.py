@@ -1,7 +1,8 @@
 """Reading a recording back: frames, scene, camera model and ground truth from an `.rrd` file.
 
 Only rerun's own reader (`rerun.chunk.RrdReader`) touches the file. Frames come from the
-`camera/image` PNG blobs on the `frame` timeline; the scene from the `world/scene` text
+`camera/image` PNG blobs (or H.264 VideoStream samples, decoded with PyAV) on the `frame`
+timeline; the scene from the `world/scene` text
 document; truth (when the recording has it) from the DESIGN.md paths `world/truth/objects/<name>`
 (pixel points, logged only where at least a third of the object is visible) and
 `world/truth/behaviours/<name>` (a TextLog at each label change, text starting with the label).
@@ -179,9 +180,9 @@ def _decode(blob: bytes) -> np.ndarray | None:
     return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
 
-def _blobs(batch: pa.RecordBatch) -> list[bytes | None]:
+def _blobs(batch: pa.RecordBatch, component: str = "EncodedImage:blob") -> list[bytes | None]:
     """Each row's first blob as bytes, straight from the Arrow buffers."""
-    col = column(batch, "EncodedImage:blob")
+    col = column(batch, component)
     if col is None:
         return [None] * batch.num_rows
     out: list[bytes | None] = []
@@ -194,9 +195,26 @@ def _blobs(batch: pa.RecordBatch) -> list[bytes | None]:
     return out
 
 
+def _decode_video(path: Path, samples: list[bytes]) -> list[np.ndarray]:
+    """The frames of a `camera/image` VideoStream, one per sample, in order."""
+    from world.video import decode_h264
+
+    try:
+        decoded = decode_h264(samples)
+    except ImitateError as exc:
+        raise _fail(path, f"its {IMAGE_PATH} video does not decode ({exc})",
+                    "record it again") from None
+    if len(decoded) != len(samples):
+        raise _fail(path, f"its {IMAGE_PATH} video decodes to {len(decoded)} frames for "
+                    f"{len(samples)} samples", "record it again (one sample per frame)")
+    return decoded
+
+
 def _read_frames(path: Path, images: list[pa.RecordBatch]) -> tuple[np.ndarray, np.ndarray]:
-    """(T, H, W, 3) RGB frames in frame order and the `time` of each (seconds, NaN if absent)."""
+    """(T, H, W, 3) RGB frames in frame order and the `time` of each (seconds, NaN if absent):
+    PNG images, or H.264 samples of a VideoStream (`imitate demo --video`)."""
     by_frame: dict[int, tuple[bytes, float]] = {}
+    video = False
     for batch in images:
         frames = frame_numbers(batch)
         if frames is None:
@@ -205,7 +223,10 @@ def _read_frames(path: Path, images: list[pa.RecordBatch]) -> tuple[np.ndarray, 
         times = (time_col.to_numpy(zero_copy_only=False).astype("timedelta64[ns]")
                  .astype(np.int64) * 1e-9
                  if time_col is not None else np.full(len(frames), np.nan))
-        for f, t, blob in zip(frames, times, _blobs(batch), strict=True):
+        is_video = column(batch, "VideoStream:sample") is not None
+        video |= is_video
+        blobs = _blobs(batch, "VideoStream:sample" if is_video else "EncodedImage:blob")
+        for f, t, blob in zip(frames, times, blobs, strict=True):
             if blob is not None:
                 by_frame[int(f)] = (blob, float(t))
     if not by_frame:
@@ -217,6 +238,9 @@ def _read_frames(path: Path, images: list[pa.RecordBatch]) -> tuple[np.ndarray, 
         raise _fail(path, f"its {IMAGE_PATH} frames are numbered {order[0]}..{order[-1]} with "
                     f"gaps or an offset ({len(order)} frames)",
                     "log one image per frame from frame 0 on")
+    if video:
+        decoded = _decode_video(path, [by_frame[f][0] for f in order])
+        return np.stack(decoded), np.array([by_frame[f][1] for f in order])
     with captured_stderr() as said:  # libpng writes its complaint to fd 2 itself
         decoded = [_decode(by_frame[f][0]) for f in order]
     bad = next((f for f, img in zip(order, decoded, strict=True) if img is None), None)

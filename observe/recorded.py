@@ -6,7 +6,7 @@ Only rerun's own reader (`rerun.chunk.RrdReader`) touches the file. Read back ar
 `observe/tracks/<track_id>` (Points2D pixel centres, label 'colour shape', logged only where
 the track was seen), `observe/behaviours/<track_id>` (a TextLog at each segment start, text
 starting with the label), the `observe/model` demonstration table and the `observe/scores`
-document. The number of frames comes from the `camera/image` frame index (blobs not loaded).
+document. The number of frames comes from the `camera/image` frame index (PNG blobs not loaded).
 """
 
 from __future__ import annotations
@@ -76,6 +76,9 @@ def _n_frames(path: Path) -> int:
     last = -1
     chunks = _stream(path).filter(content=f"/{IMAGE_PATH}",
                                   components="EncodedImage:media_type").to_chunks()
+    if not chunks:  # a video recording: the frame index of its samples
+        chunks = _stream(path).filter(content=f"/{IMAGE_PATH}",
+                                      components="VideoStream:sample").to_chunks()
     for chunk in chunks:
         frames = frame_numbers(chunk.to_record_batch())
         if frames is not None and frames.size:

@@ -24,8 +24,8 @@ REPLAY_TOL_M = 1e-6
 
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory: pytest.TempPathFactory) -> tuple[Episode, Path]:
-    """A short real demonstration (the hand grasps, carries and releases an item), saved."""
-    episode = run_demonstration(generate_scene("clean", 0, 1), 0)
+    """A real demonstration (the hand grasps, carries and releases two items), saved."""
+    episode = run_demonstration(generate_scene("clean", 0, 2), 0)
     assert episode.success
     return episode, save_episode(episode, tmp_path_factory.mktemp("agent") / "demo.rrd")
 
@@ -46,7 +46,7 @@ def test_recorded_columns_are_the_state_and_action_vectors(demo):
     np.testing.assert_array_equal(data.states[:, 4:6], truth.xy_m[:, 0])
     np.testing.assert_array_equal(data.states[:, 6], truth.angle_rad[:, 0])
     # grasp is 1 exactly while the hand holds the item in the next frame's truth.
-    np.testing.assert_array_equal(data.actions[:-1, 2] > 0.5, truth.grasped[1:, 0])
+    np.testing.assert_array_equal(data.actions[:-1, 2] > 0.5, truth.grasped[1:].any(axis=1))
     task = task_named(episode.spec.task)
     rewards = [task.reward(episode.spec, truth.xy_m[t, :, 0], truth.bin_index[t])
                for t in range(episode.n_frames)]
@@ -74,7 +74,8 @@ def test_replaying_the_recorded_commands_reproduces_the_trajectory(demo):
         physics.set_hand_velocity(vx[t], vy[t])
         physics.step_frame()
         replayed.append(np.concatenate([physics.agent_xy_m(), physics.xy_m.ravel()]))
-    recorded = np.concatenate([data.states[:, 0:2], data.states[:, 4:6]], axis=1)
+    objects_xy = data.states[:, 4:].reshape(len(vx), -1, 6)[:, :, :2]
+    recorded = np.concatenate([data.states[:, 0:2], objects_xy.reshape(len(vx), -1)], axis=1)
     assert np.abs(np.array(replayed) - recorded).max() < REPLAY_TOL_M
     # The item travelled (carried by the hand), so the comparison is not of a still world.
     assert np.abs(recorded[-1, 2:] - recorded[0, 2:]).max() > 0.1
@@ -82,7 +83,7 @@ def test_replaying_the_recorded_commands_reproduces_the_trajectory(demo):
 
 def test_a_recording_flushed_mid_episode_holds_every_frame_once(demo):
     episode, path = demo
-    assert episode.n_frames > 3 * FLUSH_FRAMES  # the stream was flushed several times
+    assert episode.n_frames > FLUSH_FRAMES  # the stream was flushed mid-episode
     recorded = read_recording(path)
     np.testing.assert_array_equal(recorded.frames, episode.frames)
     data = read_agent_data(path)

@@ -9,6 +9,8 @@ episode. Points are in the camera model's pixel coordinates (pixel centres at in
 from __future__ import annotations
 
 import hashlib
+import os
+import shutil
 import json
 import uuid
 import warnings
@@ -25,7 +27,7 @@ from rerun.chunk import RrdReader
 from world.camera import CameraModel
 from world.episode import Episode, EpisodeStream, Frame
 from world.errors import EnvironmentFailure, ImitateError
-from world.files import AtomicFiles
+from world.files import AtomicFiles, temp_path
 from world.quiet import captured_stderr
 from world.render import HAND_RGB, PUSHER_RGB, SKY_RGB
 from world.physics import CollisionEvent
@@ -36,7 +38,7 @@ from world.truth import MIN_VISIBLE_FRAC
 from world.vocabulary import Behaviour
 
 if TYPE_CHECKING:
-    from world.video import VideoEncoder
+    from world.video import FrameVideo
 
 APPLICATION_ID = "imitate"
 IMAGE_PATH = "camera/image"
@@ -51,6 +53,7 @@ ACTION_PATH = "world/action"  # one series per world.state.action_names entry
 STATE_PATH = "world/state"  # one series per world.state.state_names entry
 REWARD_PATH = "world/reward"
 SUCCESS_PATH = "world/success"
+COPY_BYTES = 1 << 20  # block size of the copy from Rerun's scratch file
 FLUSH_FRAMES = 256  # frames between flushes of a recording stream (see OrderedStream)
 _RECORDING_NAMESPACE = uuid.UUID("6f1d6c1e-2f7a-4b8e-9a53-0c4f1f7e5a10")
 
@@ -99,7 +102,7 @@ class EpisodeLogger:
     """
 
     def __init__(self, rec: rr.RecordingStream, spec: SceneSpec, seed: int, agent: str,
-                 camera: CameraModel, video: VideoEncoder | None = None):
+                 camera: CameraModel, video: FrameVideo | None = None):
         self.rec, self.spec, self.seed, self.agent, self.camera = rec, spec, seed, agent, camera
         self.video = video
         self.names = tuple(o.name for o in spec.objects)
@@ -139,11 +142,12 @@ class EpisodeLogger:
 
     def log_frame(self, frame: Frame) -> None:
         rec, t = self.rec, frame.index
-        _set_frame(rec, t, self.spec.physics.frame_period_s)
+        period_s = self.spec.physics.frame_period_s
         if self.video is not None:
-            for sample in self.video.encode(frame.image):
-                rec.log(IMAGE_PATH, rr.VideoStream.from_fields(sample=sample))
+            self._log_packets(self.video.encode(frame.image))
+            _set_frame(rec, t, period_s)
         else:
+            _set_frame(rec, t, period_s)
             ok, png = cv2.imencode(".png", cv2.cvtColor(frame.image, cv2.COLOR_RGB2BGR))
             if not ok:
                 raise ImitateError(f"PNG encoding of frame {t} failed")
@@ -175,13 +179,18 @@ class EpisodeLogger:
         self._rewards.append(frame.reward)
         self._successes.append(frame.success)
 
+    def _log_packets(self, packets: list[tuple[int, bytes]]) -> None:
+        """Video packets, each at the frame it encodes."""
+        for t, sample in packets:
+            _set_frame(self.rec, t, self.spec.physics.frame_period_s)
+            self.rec.log(IMAGE_PATH, rr.VideoStream.from_fields(sample=sample))
+
     def finish(self, success: bool) -> None:
         """The columns and the summary, once the last frame is logged (`success`: the
         episode's outcome)."""
         rec = self.rec
         if self.video is not None:
-            for sample in self.video.close():
-                rec.log(IMAGE_PATH, rr.VideoStream.from_fields(sample=sample))
+            self._log_packets(self.video.close())
         n_frames = len(self._states)
         period_s = self.spec.physics.frame_period_s
         frames = np.arange(n_frames)
@@ -260,9 +269,9 @@ def episode_frames(episode: Episode) -> Iterator[Frame]:
                     visible_frac=truth.visible_frac[t], events=tuple(events.get(t, ())))
 
 
-def log_frames(frames: Iterable[Frame], rec: rr.RecordingStream, spec: SceneSpec, seed: int,
+def log_stream(frames: Iterable[Frame], rec: rr.RecordingStream, spec: SceneSpec, seed: int,
                agent: str, camera: CameraModel, success: Callable[[], bool],
-               video: VideoEncoder | None = None) -> None:
+               video: FrameVideo | None = None) -> None:
     """Log a stream of frames as they come (`EpisodeLogger`); `success` is asked once the
     last frame has been logged."""
     logger = EpisodeLogger(rec, spec, seed, agent, camera, video)
@@ -271,11 +280,12 @@ def log_frames(frames: Iterable[Frame], rec: rr.RecordingStream, spec: SceneSpec
     logger.finish(success())
 
 
-def log_episode(episode: Episode, rec: rr.RecordingStream, video: VideoEncoder | None = None
+def log_episode(episode: Episode, rec: rr.RecordingStream, video: FrameVideo | None = None
                 ) -> None:
-    """Log frames, masks, truth points, behaviour changes, collisions, plots, the agent's
-    per-frame data and the scene of an episode held in memory."""
-    log_frames(episode_frames(episode), rec, episode.spec, episode.seed, episode.agent,
+    """Log frames (PNG, or H.264 through `video`), masks, truth points, behaviour changes,
+    collisions, plots, the agent's per-frame data and the scene of an episode held in
+    memory."""
+    log_stream(episode_frames(episode), rec, episode.spec, episode.seed, episode.agent,
                episode.camera, lambda: episode.success, video)
 
 
@@ -388,9 +398,11 @@ def stream_recording(
 ) -> None:
     """Encode one recording (.rrd, footer included) into the file at `path` as it is logged:
     `log` fills an explicit stream whose batcher is NEVER, saved to `path` and flushed there
-    every `FLUSH_FRAMES` frames, so memory does not grow with the recording. Rerun reports a
-    failed write only as a log line, so the caller reads the file back (`verify_recording`).
-    Raises `ImitateError` if Rerun is disabled (RERUN=off)."""
+    every `FLUSH_FRAMES` frames, so memory does not grow with the recording. (Rerun's binary
+    stream would be the project's writer's own, but each read of it is a whole .rrd of its
+    own, and those do not concatenate into one readable file.) Rerun reports a failed write
+    only as a log line, so the caller reads the file back (`verify_recording`). Raises
+    `ImitateError` if Rerun is disabled (RERUN=off)."""
     with captured_stderr():  # Rerun's own warnings (e.g. when disabled) are not the user's
         rec = rr.RecordingStream(
             application_id=APPLICATION_ID,
@@ -401,18 +413,35 @@ def stream_recording(
         if enabled:
             rec.save(path)
             try:
-                rec.send_blueprint(blueprint, make_active=False, make_default=True)
-                rec.send_recording_name(name)
-                log(OrderedStream(rec))
-                rec.flush()
-            finally:
-                rec.disconnect()
+                try:
+                    rec.send_blueprint(blueprint, make_active=False, make_default=True)
+                    rec.send_recording_name(name)
+                    log(OrderedStream(rec))
+                    rec.flush()
+                finally:
+                    rec.disconnect()
+            except RuntimeError as exc:
+                if "writer" not in str(exc).lower():
+                    raise
+                _raise_write_error(path, exc)  # Rerun's file writer died: find out why
         del rec  # dropped here, where its last words are captured
     if not enabled:
         raise ImitateError(
             "the recording was not written: Rerun is disabled. The environment variable "
             "RERUN=off disables saving; unset it and run again"
         )
+
+
+def _raise_write_error(path: Path, exc: RuntimeError) -> None:
+    """Rerun's file writer stopped (it names no cause): write to the same file to get the
+    operating system's own error (a full disk, a quota), else report Rerun's message."""
+    with open(path, "ab") as probe:  # an OSError here is the cause, raised as it is
+        probe.write(bytes(COPY_BYTES))
+        probe.flush()
+        os.fsync(probe.fileno())
+    detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    raise EnvironmentFailure(f"Rerun could not write the recording {str(path)!r} ({detail}); "
+                             "check the disk and run again") from None
 
 
 def verify_recording(path: Path) -> None:
@@ -453,8 +482,16 @@ def write_recording(
             f"directory {str(path.parent)!r} for the recording does not exist; create it first"
         )
     def fill(out: IO[bytes]) -> None:
-        # Rerun writes the temp file itself, by name (the same inode `out` opened).
-        stream_recording(Path(out.name), recording_id, name, blueprint, log)
+        # Rerun saves to a scratch file of its own (a temp name, so a killed run's is cleared
+        # like any other), copied into `out` by the project's writer: a full disk fails here,
+        # as an OSError, and not only in a Rust log line.
+        scratch = temp_path(path)
+        try:
+            stream_recording(scratch, recording_id, name, blueprint, log)
+            with open(scratch, "rb") as src:
+                shutil.copyfileobj(src, out, COPY_BYTES)
+        finally:
+            scratch.unlink(missing_ok=True)
 
     def verify(tmp: Path) -> None:
         if tmp.stat().st_size == 0:
@@ -469,21 +506,23 @@ def write_recording(
         return one.write(path, fill, verify)
 
 
-def save_episode(episode: Episode, path: str | Path, files: AtomicFiles | None = None) -> Path:
-    """Write the episode's recording to `path` (see `write_recording`)."""
+def save_episode(episode: Episode, path: str | Path, files: AtomicFiles | None = None,
+                 video: FrameVideo | None = None) -> Path:
+    """Write the episode's recording to `path` (see `write_recording`; with `video`, the
+    camera frames as H.264)."""
     return write_recording(
         path,
         recording_id_for(episode),
         f"{episode.spec.task} seed {episode.seed}",
         default_blueprint(episode.truth.names),
-        lambda rec: log_episode(episode, rec),
+        lambda rec: log_episode(episode, rec, video),
         files,
     )
 
 
 def save_stream(stream: EpisodeStream, path: str | Path, files: AtomicFiles | None = None,
                 progress: Callable[[int], None] | None = None,
-                video: VideoEncoder | None = None) -> Episode:
+                video: FrameVideo | None = None) -> Episode:
     """Run `stream` into a recording at `path` frame by frame, each frame encoded as it comes
     and never all held (see `write_recording`), the same recording `save_episode` writes of
     the same run. Returns the run's `Episode` without its frames (truth and outcome only)."""
@@ -500,7 +539,7 @@ def save_stream(stream: EpisodeStream, path: str | Path, files: AtomicFiles | No
         recording_id_of(stream.spec, stream.seed, agent),
         f"{stream.spec.task} seed {stream.seed}",
         default_blueprint(tuple(o.name for o in stream.spec.objects)),
-        lambda rec: log_frames(frames(), rec, stream.spec, stream.seed, agent, stream.camera,
+        lambda rec: log_stream(frames(), rec, stream.spec, stream.seed, agent, stream.camera,
                                lambda: stream.success, video),
         files,
     )
