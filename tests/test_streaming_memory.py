@@ -7,7 +7,6 @@ peak resident set (`ru_maxrss`) the kernel reports when it ends.
 
 from __future__ import annotations
 
-import resource
 import subprocess
 import sys
 from pathlib import Path

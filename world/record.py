@@ -9,9 +9,9 @@ episode. Points are in the camera model's pixel coordinates (pixel centres at in
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import shutil
-import json
 import uuid
 import warnings
 from collections.abc import Callable, Iterable, Iterator
@@ -28,9 +28,9 @@ from world.camera import CameraModel
 from world.episode import Episode, EpisodeStream, Frame
 from world.errors import EnvironmentFailure, ImitateError
 from world.files import AtomicFiles, temp_path
+from world.physics import CollisionEvent
 from world.quiet import captured_stderr
 from world.render import HAND_RGB, PUSHER_RGB, SKY_RGB
-from world.physics import CollisionEvent
 from world.spec import PALETTE_RGB, SceneSpec
 from world.state import AGENT_QUANTITIES, OBJECT_QUANTITIES, action_names, state_names
 from world.tasks import task_named
