@@ -1,8 +1,9 @@
 """Reading a recording back: frames, scene, camera model and ground truth from an `.rrd` file.
 
 Only rerun's own reader (`rerun.chunk.RrdReader`) touches the file. Frames come from the
-`camera/image` PNG blobs on the `frame` timeline; the scene from the `world/scene` text
-document; truth (when the recording has it) from the paths `world/truth/objects/<name>`
+`camera/image` PNG blobs (or H.264 VideoStream samples, decoded with PyAV) on the `frame`
+timeline; the scene from the `world/scene` text document; truth (when the recording has it) from
+the paths `world/truth/objects/<name>`
 (pixel points, logged only where at least a third of the object is visible) and
 `world/truth/behaviours/<name>` (a TextLog at each label change, text starting with the label).
 """
@@ -22,7 +23,16 @@ from world.camera import CameraModel
 from world.episode import Episode
 from world.errors import ImitateError
 from world.quiet import captured_stderr
-from world.record import BEHAVIOURS_PATH, IMAGE_PATH, OBJECTS_PATH, SCENE_PATH
+from world.record import (
+    ACTION_PATH,
+    BEHAVIOURS_PATH,
+    IMAGE_PATH,
+    OBJECTS_PATH,
+    REWARD_PATH,
+    SCENE_PATH,
+    STATE_PATH,
+    SUCCESS_PATH,
+)
 from world.render import camera_for
 from world.spec import SceneSpec, scene_from_text
 from world.truth import MIN_VISIBLE_FRAC
@@ -170,9 +180,9 @@ def _decode(blob: bytes) -> np.ndarray | None:
     return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
 
-def _blobs(batch: pa.RecordBatch) -> list[bytes | None]:
+def _blobs(batch: pa.RecordBatch, component: str = "EncodedImage:blob") -> list[bytes | None]:
     """Each row's first blob as bytes, straight from the Arrow buffers."""
-    col = column(batch, "EncodedImage:blob")
+    col = column(batch, component)
     if col is None:
         return [None] * batch.num_rows
     out: list[bytes | None] = []
@@ -185,9 +195,26 @@ def _blobs(batch: pa.RecordBatch) -> list[bytes | None]:
     return out
 
 
+def _decode_video(path: Path, samples: list[bytes]) -> list[np.ndarray]:
+    """The frames of a `camera/image` VideoStream, one per sample, in order."""
+    from world.video import decode_h264
+
+    try:
+        decoded = decode_h264(samples)
+    except ImitateError as exc:
+        raise _fail(path, f"its {IMAGE_PATH} video does not decode ({exc})",
+                    "record it again") from None
+    if len(decoded) != len(samples):
+        raise _fail(path, f"its {IMAGE_PATH} video decodes to {len(decoded)} frames for "
+                    f"{len(samples)} samples", "record it again (one sample per frame)")
+    return decoded
+
+
 def _read_frames(path: Path, images: list[pa.RecordBatch]) -> tuple[np.ndarray, np.ndarray]:
-    """(T, H, W, 3) RGB frames in frame order and the `time` of each (seconds, NaN if absent)."""
+    """(T, H, W, 3) RGB frames in frame order and the `time` of each (seconds, NaN if absent):
+    PNG images, or H.264 samples of a VideoStream (`imitate demo --video`)."""
     by_frame: dict[int, tuple[bytes, float]] = {}
+    video = False
     for batch in images:
         frames = frame_numbers(batch)
         if frames is None:
@@ -196,7 +223,10 @@ def _read_frames(path: Path, images: list[pa.RecordBatch]) -> tuple[np.ndarray, 
         times = (time_col.to_numpy(zero_copy_only=False).astype("timedelta64[ns]")
                  .astype(np.int64) * 1e-9
                  if time_col is not None else np.full(len(frames), np.nan))
-        for f, t, blob in zip(frames, times, _blobs(batch), strict=True):
+        is_video = column(batch, "VideoStream:sample") is not None
+        video |= is_video
+        blobs = _blobs(batch, "VideoStream:sample" if is_video else "EncodedImage:blob")
+        for f, t, blob in zip(frames, times, blobs, strict=True):
             if blob is not None:
                 by_frame[int(f)] = (blob, float(t))
     if not by_frame:
@@ -208,6 +238,9 @@ def _read_frames(path: Path, images: list[pa.RecordBatch]) -> tuple[np.ndarray, 
         raise _fail(path, f"its {IMAGE_PATH} frames are numbered {order[0]}..{order[-1]} with "
                     f"gaps or an offset ({len(order)} frames)",
                     "log one image per frame from frame 0 on")
+    if video:
+        decoded = _decode_video(path, [by_frame[f][0] for f in order])
+        return np.stack(decoded), np.array([by_frame[f][1] for f in order])
     with captured_stderr() as said:  # libpng writes its complaint to fd 2 itself
         decoded = [_decode(by_frame[f][0]) for f in order]
     bad = next((f for f, img in zip(order, decoded, strict=True) if img is None), None)
@@ -372,4 +405,72 @@ def recorded_truth(episode: Episode) -> RecordedTruth:
         agent=truth.agent,
         agent_xy_px=agent_xy,
         behaviour_texts=tuple(() for _ in truth.names),
+    )
+
+
+@dataclass(frozen=True)
+class RecordedAgentData:
+    """The per-frame agent data of a recording (`world.state`'s names and order): T rows of
+    observation.state and action, the task reward and success (0/1) per frame."""
+
+    state_names: tuple[str, ...]
+    states: np.ndarray  # (T, S) float64
+    action_names: tuple[str, ...]
+    actions: np.ndarray  # (T, A) float64
+    rewards: np.ndarray  # (T,)
+    successes: np.ndarray  # (T,) bool
+
+
+def _scalar_rows(batches: list[pa.RecordBatch], n_frames: int, width: int) -> np.ndarray:
+    """(n_frames, width) of a Scalars entity's rows by `frame` (NaN where none was logged)."""
+    out = np.full((n_frames, width), np.nan)
+    for batch in batches:
+        frames, col = frame_numbers(batch), column(batch, "Scalars:scalars")
+        if frames is None or col is None:
+            continue
+        for f, row in zip(frames, col.to_pylist(), strict=True):
+            if row is not None and len(row) == width and 0 <= f < n_frames:
+                out[f] = row
+    return out
+
+
+def read_agent_data(path: str | Path) -> RecordedAgentData:
+    """The `world/state`, `world/action`, `world/reward` and `world/success` scalars of a
+    recording, with the names the `world/episode` summary lists."""
+    import json
+
+    from world.record import EPISODE_PATH
+
+    path = Path(path)
+    stream = open_stream(path)
+    content = [f"/{p}" for p in (STATE_PATH, ACTION_PATH, REWARD_PATH, SUCCESS_PATH,
+                                 EPISODE_PATH)]
+    series: dict[str, list[pa.RecordBatch]] = {}
+    summary = None
+    try:
+        with captured_stderr():
+            chunks = stream.filter(content=content).to_chunks()
+    except (RuntimeError, OSError) as exc:
+        raise _unreadable(path, exc) from None
+    for chunk in chunks:
+        entity = chunk.entity_path.lstrip("/")
+        batch = chunk.to_record_batch()
+        if entity == EPISODE_PATH:
+            text = next((t for t in first_values(column(batch, "TextDocument:text"))
+                         if t is not None), None)
+            summary = json.loads(text) if text is not None else summary
+        else:
+            series.setdefault(entity, []).append(batch)
+    if summary is None or "state_names" not in summary or REWARD_PATH not in series:
+        raise _fail(path, "it holds no per-frame agent data (world/state, world/action, "
+                    "world/reward)", "record it again with this version of `imitate demo`")
+    n = int(summary["frames"])
+    state_names, action_names = tuple(summary["state_names"]), tuple(summary["action_names"])
+    return RecordedAgentData(
+        state_names=state_names,
+        states=_scalar_rows(series.get(STATE_PATH, []), n, len(state_names)),
+        action_names=action_names,
+        actions=_scalar_rows(series.get(ACTION_PATH, []), n, len(action_names)),
+        rewards=_scalar_rows(series[REWARD_PATH], n, 1)[:, 0],
+        successes=_scalar_rows(series.get(SUCCESS_PATH, []), n, 1)[:, 0] > 0.5,
     )
