@@ -91,7 +91,7 @@ def test_perception_reads_a_video_recording(demo, tmp_path: Path):
     report = tmp_path / "observed.json"
     assert main(["observe", str(demo[0]), "--out", str(tmp_path / "observed.rrd"),
                  "--report", str(report)]) == 0
-    scores = json.loads(report.read_text())
+    scores = json.loads(report.read_text())["observe"]
     assert scores["frames"] == demo[1].n_frames
     # Lossy frames cost some tracking (0.93 here, 1.0 on the PNG frames; README, "Video").
     assert scores["tracking"]["mota"] > VIDEO_MOTA_FLOOR
