@@ -52,6 +52,9 @@ class LearnConfig:
     # A* led by `correspond.search.layer_min_heuristic`: admissible, so the same path costs,
     # with far fewer nodes settled on large models (docs/results.md has the figures).
     layer_heuristic: bool = False
+    # Execute the learned policy closed loop (`correspond.execute.execute_replanning`): read the
+    # state back after each primitive and search the rest again where it is not the planned one.
+    closed_loop: bool = False
 
     FIELDS: ClassVar[Rules] = {
         "iterations": Rule(1, 10_000),
@@ -64,6 +67,7 @@ class LearnConfig:
         "hidden": Rule(1, 4096),
         "stop_after_solved": Rule(0, 10_000),
         "layer_heuristic": Rule(doc="lead A* by the layer-minimum heuristic"),
+        "closed_loop": Rule(doc="execute the learned policy closed loop, replanning"),
     }
 
     def validate(self) -> LearnConfig:

@@ -1,6 +1,7 @@
 """Run a policy with the pusher in the real physics: a sequence of internal-model actions
-(open loop), or a state-to-action policy that reads the internal state back from the physics
-after every action (closed loop)."""
+(open loop), a state-to-action policy that reads the internal state back from the physics
+after every action (closed loop), or a searched plan that is searched again from the state read
+back wherever the physics did not do what the plan expected (closed loop with replanning)."""
 
 from __future__ import annotations
 
@@ -18,11 +19,15 @@ from correspond.internal_model import (
     primitive,
     settled,
 )
+from correspond.search import STAY, SearchResult
 from world.controllers import ControlError
 from world.episode import Episode, run_episode
 from world.physics import Physics
 from world.spec import SceneSpec
 from world.tasks import task_named
+
+MAX_REPLANS = 20  # searches again per run at most; beyond it the last plan runs to its end
+Replan = Callable[[int, int], SearchResult]  # (internal state, observed index) -> plan from there
 
 
 def task_reward(spec: SceneSpec, xy_m: np.ndarray, bin_index: np.ndarray) -> float:
@@ -107,3 +112,68 @@ def execute_closed_loop(
     truth = episode.truth
     final = sim.read(truth.xy_m[-1], truth.bin_index[-1], float(truth.agent_xy_m[-1, 0]))
     return ClosedLoopRun(episode if keep_episode else None, tuple(states), tuple(actions), final)
+
+
+@dataclass(frozen=True)
+class ReplanningRun:
+    """A plan carried out closed loop: `actions` as executed, `states[i]` the internal state
+    read back after actions[i] (-1 where the model does not hold it), `replans` how many times
+    the rest was searched again, `reward` the task's reward once the world has settled."""
+
+    episode: Episode = field(repr=False)
+    actions: tuple[int, ...]
+    states: tuple[int, ...]
+    replans: int
+    reward: float
+
+
+def plan_steps(plan: SearchResult) -> list[tuple[int, int, int]]:
+    """The robot's steps of `plan` as (action, internal state expected after it, observed index
+    of the node it starts from); stays are dropped."""
+    return [(a, t, j) for a, (_, j), (t, _) in zip(plan.actions, plan.path[:-1], plan.path[1:],
+                                                   strict=True) if a != STAY]
+
+
+def execute_replanning(
+    spec: SceneSpec, model: InternalModel, plan: SearchResult, replan: Replan, seed: int,
+    render: bool = True, max_replans: int = MAX_REPLANS,
+) -> ReplanningRun:
+    """Carry out `plan` (a search from the scene's start) in the physics, closed loop: after
+    each primitive the world settles (at most `SETTLE_S`) and is snapped to the grid as the
+    internal model does; where the state read back is not the one the plan expected, the rest is
+    searched again by `replan(state read back, observed index the action started from)` (from
+    there every move the plan could have made is open, and the demonstration never runs out) and
+    that plan is followed instead. A state the model does not hold cannot be searched from: the plan
+    goes on as it was. A primitive that cannot run is skipped, as in open loop."""
+    sim = Simulator(spec, model.locations_x_m)
+    spacing = float(model.locations_x_m[1] - model.locations_x_m[0])
+    actions: list[int] = []
+    states: list[int] = []
+    replans = 0
+
+    def script(physics: Physics, rng: np.random.Generator) -> Iterator[None]:
+        nonlocal replans
+        rate = physics.spec.physics.frame_rate_hz
+        steps = plan_steps(plan)
+        while steps:
+            a, expected, j = steps.pop(0)
+            actions.append(a)
+            try:
+                yield from islice(primitive(physics, a, model.cart_x_m, spacing),
+                                  int(ACTION_TIMEOUT_S * rate))
+            except ControlError:
+                pass
+            for _ in range(int(SETTLE_S * rate)):
+                if settled(physics):
+                    break
+                yield
+            s = model.index.get(sim.snap(physics), -1)
+            states.append(s)
+            if s != expected and s >= 0 and replans < max_replans:
+                replans += 1
+                steps = plan_steps(replan(s, j))
+
+    episode = run_episode(spec, "pusher", script, seed, render=render)
+    truth = episode.truth
+    reward = task_reward(spec, truth.xy_m[-1], truth.bin_index[-1])
+    return ReplanningRun(episode, tuple(actions), tuple(states), replans, reward)

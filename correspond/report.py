@@ -31,6 +31,8 @@ def learn_report(outcome: LearnOutcome, task: str, seed: int, wall_s: float) -> 
         ],
         "final_reward": round(sum(e.reward for e in outcome.final) / len(outcome.final), 6),
         "final_rewards": [round(e.reward, 6) for e in outcome.final],
+        "closed_loop": outcome.learner.config.closed_loop,
+        "final_replans": [e.replans for e in outcome.final],
         "success": all(e.success for e in outcome.final),
         "solved_fraction": sum(e.success for e in outcome.final) / len(outcome.final),
         "first_zero_iteration": next(

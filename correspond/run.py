@@ -14,7 +14,7 @@ import numpy as np
 import torch
 
 from correspond.config import InternalModelConfig, LearnConfig
-from correspond.execute import execute_policy
+from correspond.execute import execute_policy, execute_replanning
 from correspond.internal_model import InternalModel, cached_internal_model
 from correspond.learn import Demonstration, IterationRecord, Learner, learn
 from correspond.search import astar, layer_min_heuristic
@@ -52,6 +52,7 @@ class Execution:
     actions: tuple[int, ...]
     episode: Episode | None  # kept only where it is logged
     reward: float
+    replans: int = 0  # closed loop: how often the rest of the plan was searched again
 
     @property
     def success(self) -> bool:
@@ -120,13 +121,23 @@ def solvable_layouts(
     return layouts, skipped
 
 
-def run_policy(learner: Learner, layout: Layout, keep_episode: bool = True) -> Execution:
+def run_policy(learner: Learner, layout: Layout, keep_episode: bool = True,
+               closed_loop: bool | None = None) -> Execution:
     """Exploit the current D on a layout (searched as the learner searches) and execute the
-    result in the physics; the episode is drawn and kept only if `keep_episode`."""
+    result in the physics, open loop or (`closed_loop`, by default the config's) replanning
+    from the state read back; the episode is drawn and kept only if `keep_episode`."""
     demo = layout.as_demonstration()
     cost = learner.cost_matrix(demo.features)
     heuristic = layer_min_heuristic(cost) if learner.config.layer_heuristic else None
-    result = astar(demo.model.successors, cost, demo.model.start, heuristic=heuristic)
+    model = demo.model
+    result = astar(model.successors, cost, model.start, heuristic=heuristic)
+    if learner.config.closed_loop if closed_loop is None else closed_loop:
+        run = execute_replanning(
+            layout.spec, model, result,
+            lambda s, j: astar(model.successors, cost, s, heuristic=heuristic, start_index=j),
+            layout.seed, render=keep_episode)
+        return Execution(layout.seed, run.actions, run.episode if keep_episode else None,
+                         run.reward, run.replans)
     episode, reward = execute_policy(layout.spec, layout.model, result.robot_actions, layout.seed,
                                      render=keep_episode)
     return Execution(layout.seed, result.robot_actions, episode if keep_episode else None, reward)

@@ -6,6 +6,10 @@ it advances. A node costs D(s, j); a path costs the sum over its nodes, start in
 is any node at the last observed index. h = 0 unless a heuristic is given; `layer_min_heuristic`
 is an admissible, consistent one built from the same cost matrix.
 
+Plans hold no no-ops: an action whose successor is its own state (a drive to where the cart is, a
+push that moves nothing) is never a move, since STAY reaches the same node at the same cost; and
+among paths of equal cost the one with fewer robot actions wins, so STAY wins every tie.
+
 `proposals` lets a behaviour library (`behaviours.library`) order the expansions: a move by an
 action proposed at (s, j) costs (1 - guidance) D instead of D, so paths that follow known
 behaviours are settled first and the search stops sooner when they lead to the goal, while every
@@ -78,8 +82,10 @@ def astar(
     heuristic: Heuristic | None = None,
     proposals: Proposals | None = None,
     guidance: float = 0.9,
+    start_index: int = 0,
 ) -> SearchResult:
-    """Search from (start, 0) to any (s, J - 1).
+    """Search from (start, start_index) to any (s, J - 1); a path costs (sum of D, robot
+    actions), compared in that order.
 
     successors: (S, A) int array, successors[s, a] = s' or -1 where action a does not apply.
     cost: (S, J) array of D(s, j) >= 0.
@@ -95,6 +101,9 @@ def astar(
         raise ValueError(f"start={start} is outside [0, {n_states - 1}]")
     if n_obs < 1:
         raise ValueError("cost has no observed states; the demonstration must have at least one")
+    if not 0 <= start_index < n_obs:
+        raise ValueError(f"start_index={start_index} is outside [0, {n_obs - 1}], the observed "
+                         "indices of cost")
     if not np.isfinite(cost).all() or (cost < 0).any():
         raise ValueError("cost must be finite and >= 0 (D is a distance)")
     if not 0.0 <= guidance < 1.0:
@@ -102,23 +111,25 @@ def astar(
                          "cost a tenth of D")
     h = heuristic
     keep = 1.0 - guidance
-    edges = distinct_successors(successors)
+    edges = [[(a, t) for a, t in moves if t != s]  # self-loops dropped: STAY is the no-op
+             for s, moves in enumerate(distinct_successors(successors))]
     d = cost.ravel().tolist()
     n_nodes = n_states * n_obs
     best = [float("inf")] * n_nodes
+    n_acts = [0] * n_nodes  # robot actions on the best path found so far
     parent = [-1] * n_nodes
     via = [STAY] * n_nodes
     settled = bytearray(n_nodes)
     reached = []  # settled nodes other than the root, in the order they were settled
-    root = start * n_obs
+    root = start * n_obs + start_index
     best[root] = d[root]
-    heap = [(d[root] + (h(start, 0) if h else 0.0), d[root], root)]
+    heap = [(d[root] + (h(start, start_index) if h else 0.0), d[root], 0, root)]
     push, pop = heapq.heappush, heapq.heappop
     expanded = 0
     goal = -1
     last = n_obs - 1
     while heap:
-        _, g, node = pop(heap)
+        _, g, n, node = pop(heap)
         if settled[node]:
             continue
         settled[node] = 1
@@ -136,26 +147,27 @@ def astar(
                 if successors[s, a] >= 0:
                     proposed.setdefault(int(successors[s, a]), a)
             moves = [(proposed.get(t, a), t) for a, t in moves]
-        # Children in a fixed order: every move staying at j, every move advancing, then STAY.
+        # Children: STAY, then every move staying at j, then every move advancing.
+        child = node + 1
+        if not settled[child]:
+            g2 = g + d[child]
+            if g2 < best[child] or (g2 == best[child] and n < n_acts[child]):
+                best[child], n_acts[child] = g2, n
+                parent[child] = node
+                via[child] = STAY
+                push(heap, (g2 + h(s, j + 1) if h else g2, g2, n, child))
+        n2 = n + 1
         for step in (0, 1):
             for a, t in moves:
                 child = t * n_obs + j + step
                 if settled[child]:
                     continue
                 g2 = g + (d[child] * keep if t in proposed else d[child])
-                if g2 < best[child]:
-                    best[child] = g2
+                if g2 < best[child] or (g2 == best[child] and n2 < n_acts[child]):
+                    best[child], n_acts[child] = g2, n2
                     parent[child] = node
                     via[child] = a
-                    push(heap, (g2 + h(t, j + step) if h else g2, g2, child))
-        child = node + 1
-        if not settled[child]:
-            g2 = g + d[child]
-            if g2 < best[child]:
-                best[child] = g2
-                parent[child] = node
-                via[child] = STAY
-                push(heap, (g2 + h(s, j + 1) if h else g2, g2, child))
+                    push(heap, (g2 + h(t, j + step) if h else g2, g2, n2, child))
     if goal < 0:
         raise ValueError("no path reaches the last observed state")
     chain, actions = [goal], []

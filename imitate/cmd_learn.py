@@ -48,6 +48,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    "one gives outcome probabilities (default 1)")
     p.add_argument("--transfer", type=int_in(0, 100), default=0, metavar="K",
                    help="also test the learned D on K unseen layouts, without training")
+    p.add_argument("--closed-loop", action="store_true",
+                   help="execute the learned policy closed loop: read the state back after each "
+                   "primitive and search the rest again where it is not the planned one")
     add_model_arguments(p, locations_default=None)
     p.add_argument("--out", type=output_path(".rrd"), required=True, metavar="OUT.rrd")
     p.add_argument("--report", type=output_path(".json"), required=True, metavar="REPORT.json")
@@ -66,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
         raise ImitateError("--report and --out name the same file; give two paths")
     cache = args.cache or default_cache_dir()
     learn_config = LearnConfig(
-        iterations=args.iterations, update=args.update,
+        iterations=args.iterations, update=args.update, closed_loop=args.closed_loop,
         layer_heuristic=args.preset is not None and preset_named(args.preset).layer_heuristic,
     ).validate()
     n_objects, model_config, settings = layout_family(args.preset, args.objects, args.locations,

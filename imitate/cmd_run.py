@@ -49,6 +49,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--episodes", type=config_option("behaviours.sarsa.SarsaConfig", "episodes"),
                    default=2000, metavar="E",
                    help="SARSA episodes per observed behaviour (default 2000)")
+    p.add_argument("--closed-loop", action="store_true",
+                   help="execute the learned policy closed loop: read the state back after each "
+                   "primitive and search the rest again where it is not the planned one")
     add_model_arguments(p)
     p.add_argument("--out", type=output_path(".rrd"), default=Path(DEFAULT_OUT),
                    metavar="OUT.rrd", help=f"recording to write (default {DEFAULT_OUT})")
@@ -69,7 +72,9 @@ def summary_table(report: dict[str, Any]) -> Table:
         "learn": f"{report['iterations']} iterations, first reward 0 at "
                  f"{report['first_zero_iteration']}",
         "execute": f"{len(report['execution']['actions'])} actions, reward "
-                   f"{report['execution']['reward']:.3f}",
+                   f"{report['execution']['reward']:.3f}" + (
+                       f", closed loop, searched again {report['execution']['replans']}x"
+                       if report["execution"]["closed_loop"] else ""),
         "behaviours": f"{learned['instances']} observed behaviours, {learned['reached']} "
                       "reached in the physics",
         "record": escape(report["out"]),
@@ -99,7 +104,8 @@ def run(args: argparse.Namespace) -> int:
     config = StoryConfig(
         task=args.task, seed=args.seed, n_objects=args.objects, visuals=args.visuals,
         perception=args.perception,
-        learn=LearnConfig(iterations=args.iterations, stop_after_solved=3),
+        learn=LearnConfig(iterations=args.iterations, stop_after_solved=3,
+                          closed_loop=args.closed_loop),
         model=InternalModelConfig(n_locations=args.locations),
         sarsa=SarsaConfig(episodes=args.episodes),
     ).validate()

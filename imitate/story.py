@@ -205,7 +205,8 @@ def story_report(story: Story, record_s: float, out: Path, wall_s: float) -> dic
         "first_zero_iteration": next(
             (r.iteration for r in history if r.current_reward == 0.0), None),
         "execution": {"actions": [layout.model.action_names[a] for a in ex.actions],
-                      "frames": ex.episode.n_frames, "reward": round(ex.reward, 6) + 0.0},
+                      "frames": ex.episode.n_frames, "reward": round(ex.reward, 6) + 0.0,
+                      "closed_loop": story.config.learn.closed_loop, "replans": ex.replans},
         "behaviours": {"instances": len(learned),
                        "reached": sum(lb.attempt.reached for lb in learned),
                        "optimal": sum(lb.attempt.optimal for lb in learned),

@@ -114,3 +114,43 @@ def test_a_trimmed_result_keeps_its_path_and_the_first_nodes_off_it():
     assert [e for e in small.tree if e[1] not in on_path] == [
         e for e in result.tree if e[1] not in on_path][:10]
     assert {c for _, c in small.tree} >= on_path - {result.path[0]}
+
+
+def test_stay_wins_a_tie_with_a_self_loop():
+    # Action 0 of state 0 leads back to state 0 (a drive to where the cart is): executing it
+    # reaches the same node at the same cost as staying, so the plan must stay.
+    successors = np.array([[0, 1], [1, 1]])
+    cost = np.array([[0.0, 0.0, 0.0], [5.0, 5.0, 5.0]])
+    result = astar(successors, cost, start=0)
+    assert result.path == ((0, 0), (0, 1), (0, 2))
+    assert result.actions == (STAY, STAY) and result.robot_actions == ()
+
+
+def test_among_equal_costs_the_path_with_fewer_actions_wins():
+    # 0 -> 1 -> 2 and 0 -> 2 reach state 2 at the same cost (state 1 costs 0): the direct
+    # drive wins.
+    successors = np.array([[1, 2], [2, 2], [2, 2]])
+    cost = np.array([[1.0, 1.0, 1.0], [0.0, 9.0, 9.0], [0.0, 0.0, 0.0]])
+    result = astar(successors, cost, start=0)
+    assert result.cost == pytest.approx(1.0)
+    assert result.robot_actions == (1,)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_no_plan_holds_a_no_op(seed):
+    rng = np.random.default_rng(seed)
+    successors, cost = random_model(rng, 30, 6, 8)
+    successors[:, 0] = np.arange(30)  # every state has a self-loop
+    result = astar(successors, cost, start=0)
+    for (s, _), a in zip(result.path, result.actions, strict=False):
+        assert a == STAY or successors[s, a] != s
+    assert result.cost == pytest.approx(reference_cost(successors, cost, 0), abs=1e-6)
+
+
+def test_a_search_can_start_at_a_later_observed_index():
+    rng = np.random.default_rng(3)
+    successors, cost = random_model(rng, 20, 4, 6)
+    result = astar(successors, cost, start=4, start_index=3)
+    assert result.path[0] == (4, 3) and result.path[-1][1] == 5
+    with pytest.raises(ValueError, match="start_index=6"):
+        astar(successors, cost, start=0, start_index=6)
