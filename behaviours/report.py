@@ -3,14 +3,51 @@ figures, per behaviour, per unseen layout and per new layout."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 from behaviours.evaluation import speedup_ratios
+from behaviours.instances import BehaviourInstance
 from behaviours.run import BehaviourOutcome
+from behaviours.training import LearnedBehaviour
+
+BEHAVIOUR_KINDS = ("moves_item", "moves_cart", "starts_at_end")
 
 
 def fraction(flags: list[bool]) -> float | None:
     return sum(flags) / len(flags) if flags else None
+
+
+def behaviour_kind(instance: BehaviourInstance) -> str:
+    """What performing an instance takes: moving an item (its end has an item elsewhere than its
+    start), moving only the cart, or nothing (it starts at its end: an immediate STOP reaches
+    it)."""
+    if instance.moves_items:
+        return "moves_item"
+    return "moves_cart" if instance.changes_state else "starts_at_end"
+
+
+def kind_counts(learned: Sequence[LearnedBehaviour]) -> dict[str, dict[str, int]]:
+    """Per kind (`BEHAVIOUR_KINDS`), how many instances there are and how many of them the
+    policy reached in the physics: a headline count alone hides that most instances of a
+    demonstration start where they end."""
+    counts = {kind: {"count": 0, "reached": 0} for kind in BEHAVIOUR_KINDS}
+    for lb in learned:
+        row = counts[behaviour_kind(lb.instance)]
+        row["count"] += 1
+        row["reached"] += int(lb.attempt.reached)
+    return counts
+
+
+def kind_text(counts: dict[str, Any]) -> str:
+    """The counts (`kind_counts`, or a report section holding them) as one line, e.g. `2 move
+    an item (0 reached), 1 moves only the cart (1 reached), 7 start at their end (7
+    reached)`."""
+    words = {"moves_item": ("moves an item", "move an item"),
+             "moves_cart": ("moves only the cart", "move only the cart"),
+             "starts_at_end": ("starts at its end", "start at their end")}
+    return ", ".join(f"{counts[k]['count']} {words[k][counts[k]['count'] != 1]} "
+                     f"({counts[k]['reached']} reached)" for k in BEHAVIOUR_KINDS)
 
 
 def behaviours_report(outcome: BehaviourOutcome, wall_s: float) -> dict[str, Any]:
@@ -54,6 +91,7 @@ def behaviours_report(outcome: BehaviourOutcome, wall_s: float) -> dict[str, Any
         "changing_success": fraction(changing),
         "moving_instances": len(moving),
         "moving_success": fraction(moving),
+        "kinds": kind_counts(outcome.learned),
         "generic_unseen_success": fraction(tested),
         "generic_unseen_layouts": len(tested),
         "generic_unseen_instance_success": fraction(generic_instances),

@@ -61,6 +61,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def summary_table(report: dict[str, Any]) -> Table:
+    from behaviours.report import kind_text
+
     learned = report["behaviours"]
     results = {
         "demonstrate": f"{report['demonstration']['frames']} frames, hand "
@@ -76,7 +78,7 @@ def summary_table(report: dict[str, Any]) -> Table:
                        f", closed loop, searched again {report['execution']['replans']}x"
                        if report["execution"]["closed_loop"] else ""),
         "behaviours": f"{learned['instances']} observed behaviours, {learned['reached']} "
-                      "reached in the physics",
+                      f"reached in the physics: {kind_text(learned)}",
         "record": escape(report["out"]),
     }
     table = Table(title=f"imitate run: {report['task']} seed {report['seed']}, "

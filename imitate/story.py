@@ -22,6 +22,7 @@ import torch
 
 from behaviours.instances import layout_instances
 from behaviours.log import CURVES_PATH, POLICIES_PATH, ROLLOUTS_PATH, log_learned
+from behaviours.report import kind_counts
 from behaviours.sarsa import SarsaConfig
 from behaviours.training import LearnedBehaviour, map_behaviours
 from correspond.config import MAX_ITEMS, InternalModelConfig, LearnConfig
@@ -209,6 +210,7 @@ def story_report(story: Story, record_s: float, out: Path, wall_s: float) -> dic
                       "closed_loop": story.config.learn.closed_loop, "replans": ex.replans},
         "behaviours": {"instances": len(learned),
                        "reached": sum(lb.attempt.reached for lb in learned),
+                       **kind_counts(learned),
                        "optimal": sum(lb.attempt.optimal for lb in learned),
                        "labels": [f"{lb.instance.label}/{lb.instance.shape}" for lb in learned]},
         "final_reward": round(ex.reward, 6) + 0.0,

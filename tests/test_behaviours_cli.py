@@ -55,6 +55,14 @@ def test_tiny_run_writes_verified_recording_and_report(tmp_path):
         assert trained["instances"] == len(performed) > 0
         assert trained["moving"] == sum(b["start_state"][1:] != b["end_state"][1:]
                                         for b in performed)
+    rows = data["behaviours"]
+    kinds = {"moves_item": [b for b in rows if b["start_state"][1:] != b["end_state"][1:]],
+             "moves_cart": [b for b in rows if b["start_state"][1:] == b["end_state"][1:]
+                            and b["start_state"] != b["end_state"]],
+             "starts_at_end": [b for b in rows if b["start_state"] == b["end_state"]]}
+    for kind, members in kinds.items():
+        assert data["kinds"][kind] == {"count": len(members),
+                                       "reached": sum(b["reached"] for b in members)}, kind
     assert any(layout["attempts"] for layout in data["generic_unseen"])
     for layout in data["generic_unseen"]:
         assert len(layout["attempts"]) == layout["instances"]

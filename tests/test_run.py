@@ -11,6 +11,7 @@ from pathlib import Path
 from rerun.chunk import RrdReader
 
 from behaviours.log import CURVES_PATH
+from behaviours.report import kind_text
 from correspond.log import EXECUTION_PATH, INTERNAL_MODEL_PATH, REWARD_CURRENT_PATH, SEARCH_PATH
 from imitate.cli import main
 
@@ -54,6 +55,12 @@ def test_run_writes_one_recording_with_every_stage(tmp_path, capsys):
     assert "/observe/model" in paths
     n_behaviours = data["behaviours"]["instances"]
     assert n_behaviours >= 1
+    kinds = [data["behaviours"][k] for k in ("moves_item", "moves_cart", "starts_at_end")]
+    assert sum(k["count"] for k in kinds) == n_behaviours
+    assert sum(k["reached"] for k in kinds) == data["behaviours"]["reached"]
+    assert all(0 <= k["reached"] <= k["count"] for k in kinds)
+    flat = " ".join(printed.replace("\u2502", " ").split())  # the table's text, unwrapped
+    assert kind_text(data["behaviours"]) in flat
     assert {f"/{CURVES_PATH}/{k}" for k in range(n_behaviours)} <= paths
     assert f"/{CURVES_PATH}/{n_behaviours}" not in paths
     blueprints = RrdReader(out).blueprints()
