@@ -1,6 +1,6 @@
 """Measure issue 4's learning targets; prints JSON.
 
-    python benchmarks/learn_targets.py single [--seeds 10] [--update thesis|margin]
+    python benchmarks/learn_targets.py single [--seeds 10] [--update thesis|ranking|mmp]
     python benchmarks/learn_targets.py batch [--demos 10] [--transfer 10]
     python benchmarks/learn_targets.py sort [--seeds 10]
 
@@ -20,7 +20,7 @@ import time
 import numpy as np
 import torch
 
-from correspond.config import InternalModelConfig, LearnConfig, default_cache_dir
+from correspond.config import UPDATES, InternalModelConfig, LearnConfig, default_cache_dir
 from correspond.learn import learn
 from correspond.run import learn_task, run_policy, solvable_layouts
 
@@ -74,7 +74,7 @@ def main() -> None:
     p.add_argument("--demos", type=int, default=10)
     p.add_argument("--transfer", type=int, default=10)
     p.add_argument("--iterations", type=int, default=100)
-    p.add_argument("--update", choices=("thesis", "margin"), default="thesis")
+    p.add_argument("--update", choices=UPDATES, default="thesis")
     a = p.parse_args()
     rng, torch_generator = np.random.default_rng(0), torch.Generator().manual_seed(0)
     if a.what == "single":

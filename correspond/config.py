@@ -35,7 +35,7 @@ class InternalModelConfig:
 
 
 
-UPDATES = ("thesis", "margin")
+UPDATES = ("thesis", "ranking", "mmp")
 
 
 @dataclass(frozen=True)
@@ -47,6 +47,10 @@ class LearnConfig:
     step_fraction: float = 0.5
     learning_rate: float = 0.01
     train_steps: int = 150
+    # `mmp`: the subgradient step alpha_0 (alpha_t = alpha_0 / sqrt(t + 1), t < train_steps)
+    # and lambda of the L2 term on D's parameters.
+    mmp_step_size: float = 1.0
+    regularisation: float = 1e-3
     hidden: int = 32
     stop_after_solved: int = 0  # stop once exploitation earned 0 this many times in a row
     # A* led by `correspond.search.layer_min_heuristic`: admissible, so the same path costs,
@@ -64,6 +68,8 @@ class LearnConfig:
         "step_fraction": Rule(0.0, 1.0, open_lo=True),
         "learning_rate": Rule(0.0, 1.0, open_lo=True),
         "train_steps": Rule(1, 100_000),
+        "mmp_step_size": Rule(0.0, 100.0, open_lo=True),
+        "regularisation": Rule(0.0, 10.0),
         "hidden": Rule(1, 4096),
         "stop_after_solved": Rule(0, 10_000),
         "layer_heuristic": Rule(doc="lead A* by the layer-minimum heuristic"),

@@ -9,8 +9,17 @@ reward difference and normalised by the spread of rewards across the batch:
 
 `update="thesis"` regresses D toward those per-node targets (better-path nodes below the worse
 path's cheapest exclusive node, worse-path nodes and the better path's siblings above the better
-path, each by the margin eps); `update="margin"` is the maximum-margin-planning variant: a hinge
-loss asking the better path to cost less than the worse one by eps.
+path, each by the margin eps). `update="ranking"` is a pairwise ranking hinge asking the better
+path to cost less than the worse one by eps. `update="mmp"` is maximum margin planning (Ratliff,
+Bagnell and Zinkevich 2006): the better path is the reference; a loss-augmented A* (D lowered by
+eps at every node off the reference, `correspond.search.loss_augmented_cost`) finds the most
+violating path y*, and a subgradient step moves D's parameters theta by
+
+    theta <- theta - alpha_t (w (grad sum_ref D - grad sum_y* D) + lambda theta),
+    alpha_t = mmp_step_size / sqrt(t + 1),
+
+repeated `train_steps` times with a fresh loss-augmented search each (fewer once y* is the
+reference: the margin holds). The worse path plays no part in it.
 """
 
 from __future__ import annotations
@@ -26,7 +35,13 @@ from correspond.distance import DistanceNet
 from correspond.execute import execute_policy
 from correspond.features import FeatureSet, feature_set
 from correspond.internal_model import InternalModel
-from correspond.search import Proposals, SearchResult, astar, layer_min_heuristic
+from correspond.search import (
+    Proposals,
+    SearchResult,
+    astar,
+    layer_min_heuristic,
+    loss_augmented_cost,
+)
 from observe.model import DemonstrationModel
 from world.errors import ImitateError
 from world.spec import SceneSpec
@@ -146,8 +161,10 @@ class Learner:
             return
         if self.config.update == "thesis":
             self._thesis_update(terms)
+        elif self.config.update == "ranking":
+            self._ranking_update(terms)
         else:
-            self._margin_update(terms)
+            self._mmp_update(terms)
 
     def _targets(self, k: int, better: SearchResult, worse: SearchResult, w: float):
         """Per-node changes Delta_ki toward the better policy: (states, slices, target D,
@@ -195,7 +212,7 @@ class Learner:
             loss.backward()
             self.optimiser.step()
 
-    def _margin_update(self, terms) -> None:
+    def _ranking_update(self, terms) -> None:
         eps = self.config.margin
         for _ in range(self.config.train_steps):
             self.optimiser.zero_grad()
@@ -209,6 +226,37 @@ class Learner:
                 loss = loss + w * torch.relu(eps + cost_b - cost_w)
             loss.backward()
             self.optimiser.step()
+
+    def loss_augmented_search(self, k: int, reference: SearchResult) -> SearchResult:
+        """A* from the start under D lowered by the margin off `reference`'s path."""
+        d = self.demos[k]
+        cost = loss_augmented_cost(self.cost_matrix(d.features), reference.path,
+                                   self.config.margin)
+        heuristic = layer_min_heuristic(cost) if self.config.layer_heuristic else None
+        return astar(d.model.successors, cost, d.model.start, heuristic=heuristic)
+
+    def _mmp_update(self, terms) -> None:
+        params = list(self.net.parameters())
+        lam = self.config.regularisation
+        for t in range(self.config.train_steps):
+            violating = [(k, better, self.loss_augmented_search(k, better), w)
+                         for k, better, _, w in terms]
+            violating = [v for v in violating if v[2].path != v[1].path]
+            if not violating:
+                return
+            for p in params:
+                p.grad = None
+            loss = 0.0
+            for k, better, worst, w in violating:
+                fs = self.demos[k].features
+                ref, y = np.array(better.path), np.array(worst.path)
+                loss = loss + w * (self.net.pairs(fs, ref[:, 0], ref[:, 1]).sum()
+                                   - self.net.pairs(fs, y[:, 0], y[:, 1]).sum())
+            loss.backward()
+            alpha = self.config.mmp_step_size / np.sqrt(t + 1.0)
+            with torch.no_grad():
+                for p in params:
+                    p -= alpha * (p.grad + lam * p)
 
 
 def learn(

@@ -186,6 +186,21 @@ def astar(
     )
 
 
+def loss_augmented_cost(cost: np.ndarray, reference: Sequence[tuple[int, int]],
+                        margin: float) -> np.ndarray:
+    """Maximum margin planning's loss-augmented costs (Ratliff et al. 2006): D lowered by
+    `margin` at every node (s, j) off the reference path (a Hamming loss per node), clamped at 0
+    so that the search stays exact over costs >= 0. A* over these costs finds the path that most
+    violates "the reference path is cheaper than every other by its loss"."""
+    if margin < 0:
+        raise ValueError(f"margin={margin} is below 0; the loss of leaving the reference path "
+                         "must be >= 0 (0.1 is the default)")
+    loss = np.full(cost.shape, float(margin))
+    for s, j in reference:
+        loss[s, j] = 0.0
+    return np.maximum(cost - loss, 0.0)
+
+
 def distinct_successors(successors: np.ndarray) -> list[list[tuple[int, int]]]:
     """Per state, its distinct successors t (>= 0) with the first action a reaching each, as
     (a, t) in action order: many actions of a model coincide (a blocked drive, a failed push)."""

@@ -80,7 +80,7 @@ def test_learning_is_deterministic_and_records_each_iteration(demo):
     assert len(runs[0]) == 4 and all(r[2] > 0 for r in runs[0])
 
 
-@pytest.mark.parametrize("update", ["thesis", "margin"])
+@pytest.mark.parametrize("update", ["thesis", "ranking", "mmp"])
 def test_an_update_makes_the_better_policy_cheaper_than_the_worse(demo, update):
     learner = Learner([demo], LearnConfig(update=update, step_fraction=1.0),
                       np.random.default_rng(0), torch.Generator().manual_seed(0))
@@ -102,6 +102,36 @@ def test_an_update_makes_the_better_policy_cheaper_than_the_worse(demo, update):
     learner.update((current,), (new,), np.array([-1.0]), np.array([0.0]))
     after = path_cost(new) - path_cost(current)
     assert after < before
+
+
+def test_mmp_steps_shrink_the_reference_paths_margin_violation(demo):
+    from correspond.search import astar, loss_augmented_cost
+
+    config = LearnConfig(update="mmp", margin=0.1)
+    learner = Learner([demo], config, np.random.default_rng(0), torch.Generator().manual_seed(0))
+    current = learner.search(0, noisy=False)
+    reference = next(r for r in (learner.search(0, noisy=True) for _ in range(50))
+                     if r.path != current.path)
+    fs, model = demo.features, demo.model
+
+    def violation() -> float:
+        """sum of D over the reference minus the cheapest loss-augmented path: >= 0, and 0
+        exactly when the reference beats every path by its loss."""
+        cost = learner.cost_matrix(fs)
+        ref = np.array(reference.path)
+        worst = astar(model.successors, loss_augmented_cost(cost, reference.path, 0.1),
+                      model.start)
+        return float(cost[ref[:, 0], ref[:, 1]].sum()) - worst.cost
+
+    before = violation()
+    assert before > 0.0
+    learner.update((current,), (reference,), np.array([-1.0]), np.array([0.0]))
+    assert violation() < before
+    assert learner.search(0, noisy=False).path != current.path, "D now prefers another path"
+    still = Learner([demo], replace(config, train_steps=1), np.random.default_rng(0),
+                    torch.Generator().manual_seed(0))
+    still.update((current,), (reference,), np.array([-1.0]), np.array([0.0]))
+    assert still.search(0, noisy=False).path == current.path, "one small step is not enough"
 
 
 def test_bad_learning_config_is_rejected(demo):

@@ -7,7 +7,7 @@ import pytest
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from correspond.search import STAY, astar, layer_min_heuristic
+from correspond.search import STAY, astar, layer_min_heuristic, loss_augmented_cost
 
 
 def random_model(rng: np.random.Generator, n_states: int, n_actions: int, n_obs: int):
@@ -154,3 +154,57 @@ def test_a_search_can_start_at_a_later_observed_index():
     assert result.path[0] == (4, 3) and result.path[-1][1] == 5
     with pytest.raises(ValueError, match="start_index=6"):
         astar(successors, cost, start=0, start_index=6)
+
+
+def node_children(successors: np.ndarray, n_obs: int, s: int, j: int) -> set[tuple[int, int]]:
+    """The thesis's moves from (s, j), written out again: act and stay, act and advance, stay
+    and advance."""
+    targets = {int(t) for t in successors[s] if t >= 0}
+    children = {(t, j) for t in targets}
+    if j + 1 < n_obs:
+        children |= {(t, j + 1) for t in targets} | {(s, j + 1)}
+    return children - {(s, j)}
+
+
+def brute_force_loss_augmented(successors, cost, start, reference, margin) -> float:
+    """The cheapest loss-augmented path cost by enumerating every simple path from (start, 0)
+    to the last observed index (costs are >= 0, so a cycle never helps)."""
+    n_obs = cost.shape[1]
+    on_ref = set(reference)
+
+    def node_cost(node):
+        s, j = node
+        return max(cost[s, j] - (0.0 if node in on_ref else margin), 0.0)
+
+    best = float("inf")
+    stack = [((start, 0), node_cost((start, 0)), frozenset([(start, 0)]))]
+    while stack:
+        node, g, seen = stack.pop()
+        if node[1] == n_obs - 1:
+            best = min(best, g)
+            continue
+        for child in node_children(successors, n_obs, *node):
+            if child not in seen:
+                stack.append((child, g + node_cost(child), seen | {child}))
+    return best
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_loss_augmented_search_matches_brute_force(seed):
+    rng = np.random.default_rng(seed)
+    successors, cost = random_model(rng, 4, 2, 3)
+    reference = astar(successors, cost, start=0).path
+    for margin in (0.0, 0.3, 2.0):
+        augmented = loss_augmented_cost(cost, reference, margin)
+        result = astar(successors, augmented, start=0)
+        assert result.cost == pytest.approx(
+            brute_force_loss_augmented(successors, cost, 0, reference, margin), abs=1e-9)
+        assert result.cost == pytest.approx(sum(augmented[s, j] for s, j in result.path))
+    # Off the reference every node is cheaper by the margin (down to 0), on it as cheap as D.
+    augmented = loss_augmented_cost(cost, reference, 0.3)
+    on_ref = np.zeros(cost.shape, dtype=bool)
+    on_ref[tuple(np.array(reference).T)] = True
+    assert np.array_equal(augmented[on_ref], cost[on_ref])
+    assert np.allclose(augmented[~on_ref], np.maximum(cost[~on_ref] - 0.3, 0.0))
+    with pytest.raises(ValueError, match="margin=-1"):
+        loss_augmented_cost(cost, reference, -1.0)
