@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar
 
+from world.errors import ImitateError
 from world.fields import Rule, Rules, check_fields
 
 MAX_ITEMS = 3  # items of a layout the pusher learns on: its model has L**(items + 1) states
@@ -35,7 +36,8 @@ class InternalModelConfig:
 
 
 
-UPDATES = ("thesis", "ranking", "mmp")
+UPDATES = ("thesis", "ranking", "mmp", "none")  # none: D stays as it starts (an ablation)
+DISTANCES = ("net", "hand")  # hand: the summed |x| difference, nothing learned (an ablation)
 
 
 @dataclass(frozen=True)
@@ -59,6 +61,9 @@ class LearnConfig:
     # Execute the learned policy closed loop (`correspond.execute.execute_replanning`): read the
     # state back after each primitive and search the rest again where it is not the planned one.
     closed_loop: bool = False
+    # Ablations: D without the difference features of `correspond.features`, or a hand-made D.
+    difference_features: bool = True
+    distance: str = "net"
 
     FIELDS: ClassVar[Rules] = {
         "iterations": Rule(1, 10_000),
@@ -74,10 +79,15 @@ class LearnConfig:
         "stop_after_solved": Rule(0, 10_000),
         "layer_heuristic": Rule(doc="lead A* by the layer-minimum heuristic"),
         "closed_loop": Rule(doc="execute the learned policy closed loop, replanning"),
+        "difference_features": Rule(doc="give D the per-item differences as features"),
+        "distance": Rule(choices=DISTANCES),
     }
 
     def validate(self) -> LearnConfig:
         check_fields(self)
+        if self.distance == "hand" and self.update != "none":
+            raise ImitateError(f"LearnConfig.distance='hand' has nothing to learn but update="
+                               f"{self.update!r}; give update='none' with it")
         return self
 
 

@@ -1,4 +1,5 @@
-"""D(internal state, observed state) >= 0: a small seeded torch network over pair features."""
+"""D(internal state, observed state) >= 0: a small seeded torch network over pair features, or
+(an ablation) a hand-made one with nothing to learn."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from correspond.features import FeatureSet, pair_features
+from correspond.features import FeatureSet, hand_distance, pair_features
 
 CHUNK_PAIRS = 65536
 
@@ -14,8 +15,10 @@ CHUNK_PAIRS = 65536
 class DistanceNet(nn.Module):
     """Pair features -> one hidden layer -> softplus, so D is smooth and never negative."""
 
-    def __init__(self, n_inputs: int, generator: torch.Generator, hidden: int = 32):
+    def __init__(self, n_inputs: int, generator: torch.Generator, hidden: int = 32,
+                 differences: bool = True):
         super().__init__()
+        self.differences = differences  # whether the pair features hold the differences
         self.hidden = nn.Linear(n_inputs, hidden)
         self.out = nn.Linear(hidden, 1)
         for layer in (self.hidden, self.out):
@@ -28,7 +31,8 @@ class DistanceNet(nn.Module):
 
     def pairs(self, fs: FeatureSet, states: np.ndarray, slices: np.ndarray) -> torch.Tensor:
         """D for the given (state, slice) pairs, with gradients."""
-        x = torch.as_tensor(pair_features(fs, states, slices), dtype=torch.float32)
+        x = torch.as_tensor(pair_features(fs, states, slices, self.differences),
+                            dtype=torch.float32)
         return self(x)
 
     @torch.no_grad()
@@ -44,3 +48,14 @@ class DistanceNet(nn.Module):
             values = self.pairs(fs, states, slices[: len(states)]).numpy()
             out[s0:s1] = values.reshape(s1 - s0, n_obs)
         return out
+
+
+class HandDistance(DistanceNet):
+    """D = the summed |x_int - x_obs| over the items (`features.hand_distance`): no parameters,
+    nothing learned; the baseline a learned D should beat."""
+
+    def __init__(self):
+        nn.Module.__init__(self)
+
+    def pairs(self, fs: FeatureSet, states: np.ndarray, slices: np.ndarray) -> torch.Tensor:
+        return torch.as_tensor(hand_distance(fs, states, slices), dtype=torch.float32)

@@ -9,7 +9,8 @@ Observed slice j (from perception), per scene item i matched to a track:
 Items are matched to tracks by colour and shape, which both sides know; ties between same-looking
 items are broken by the closest first-slice position (Hungarian assignment).
 Pair features for D(s, j): both vectors, then per item |x_int - x_obs| and
-in_bin_int - in_bin_obs, so that "is item i where the demonstration had it" is one unit away.
+in_bin_int - in_bin_obs, so that "is item i where the demonstration had it" is one unit away
+(`differences=False` leaves those out: D must then learn the relation itself, an ablation).
 """
 
 from __future__ import annotations
@@ -41,8 +42,11 @@ class FeatureSet:
 
     @property
     def pair_size(self) -> int:
+        return self.pair_size_with(differences=True)
+
+    def pair_size_with(self, differences: bool) -> int:
         n = self.item_x_int.shape[1]
-        return self.internal.shape[1] + self.observed.shape[1] + 2 * n
+        return self.internal.shape[1] + self.observed.shape[1] + (2 * n if differences else 0)
 
 
 def parse_track_name(name: str) -> tuple[str, str]:
@@ -106,14 +110,16 @@ def feature_set(spec: SceneSpec, model: InternalModel, demo: DemonstrationModel)
     )
 
 
-def pair_features(fs: FeatureSet, states: np.ndarray, slices: np.ndarray) -> np.ndarray:
-    """(P, pair_size) features for the pairs (states[p], slices[p])."""
-    return np.concatenate(
-        [
-            fs.internal[states],
-            fs.observed[slices],
-            np.abs(fs.item_x_int[states] - fs.item_x_obs[slices]),
-            fs.item_bin_int[states] - fs.item_bin_obs[slices],
-        ],
-        axis=1,
-    )
+def pair_features(fs: FeatureSet, states: np.ndarray, slices: np.ndarray,
+                  differences: bool = True) -> np.ndarray:
+    """(P, pair_size_with(differences)) features for the pairs (states[p], slices[p])."""
+    parts = [fs.internal[states], fs.observed[slices]]
+    if differences:
+        parts += [np.abs(fs.item_x_int[states] - fs.item_x_obs[slices]),
+                  fs.item_bin_int[states] - fs.item_bin_obs[slices]]
+    return np.concatenate(parts, axis=1)
+
+
+def hand_distance(fs: FeatureSet, states: np.ndarray, slices: np.ndarray) -> np.ndarray:
+    """(P,) a hand-made D for the ablations: the summed |x_int - x_obs| over the items."""
+    return np.abs(fs.item_x_int[states] - fs.item_x_obs[slices]).sum(axis=1)

@@ -19,7 +19,8 @@ violating path y*, and a subgradient step moves D's parameters theta by
     alpha_t = mmp_step_size / sqrt(t + 1),
 
 repeated `train_steps` times with a fresh loss-augmented search each (fewer once y* is the
-reference: the margin holds). The worse path plays no part in it.
+reference: the margin holds). The worse path plays no part in it. `update="none"` leaves D as
+it starts (a fixed random D, or the hand-made one of `LearnConfig.distance`): an ablation.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ import numpy as np
 import torch
 
 from correspond.config import LearnConfig
-from correspond.distance import DistanceNet
+from correspond.distance import DistanceNet, HandDistance
 from correspond.execute import execute_policy
 from correspond.features import FeatureSet, feature_set
 from correspond.internal_model import InternalModel
@@ -95,14 +96,18 @@ class Learner:
     ):
         if not demos:
             raise ImitateError("learning needs at least one demonstration")
-        sizes = {d.features.pair_size for d in demos}
+        config = config.validate()
+        sizes = {d.features.pair_size_with(config.difference_features) for d in demos}
         if len(sizes) != 1:
             raise ImitateError("all demonstrations must have the same number of items")
         self.demos = demos
-        self.config = config.validate()
+        self.config = config
         self.rng = rng
-        self.net = DistanceNet(sizes.pop(), torch_generator, config.hidden)
-        self.optimiser = torch.optim.Adam(self.net.parameters(), lr=config.learning_rate)
+        self.net = (HandDistance() if config.distance == "hand" else
+                    DistanceNet(sizes.pop(), torch_generator, config.hidden,
+                                config.difference_features))
+        self.optimiser = (None if config.update == "none" else
+                          torch.optim.Adam(self.net.parameters(), lr=config.learning_rate))
         self._rewards: dict[tuple[int, tuple[int, ...]], float] = {}
 
     def cost_matrix(self, features: FeatureSet) -> np.ndarray:
@@ -147,6 +152,8 @@ class Learner:
         )
 
     def update(self, current, new, r_cur: np.ndarray, r_new: np.ndarray) -> None:
+        if self.config.update == "none":
+            return
         spread = max(abs(r_new.max() - r_cur.min()), abs(r_cur.max() - r_new.min()))
         if spread <= 1e-9:
             return

@@ -134,6 +134,28 @@ def test_mmp_steps_shrink_the_reference_paths_margin_violation(demo):
     assert still.search(0, noisy=False).path == current.path, "one small step is not enough"
 
 
+def test_the_ablations_of_d(demo):
+    fs = demo.features
+    n_items = fs.item_x_int.shape[1]
+    plain = Learner([demo], LearnConfig(difference_features=False), np.random.default_rng(0),
+                    torch.Generator().manual_seed(0))
+    assert plain.net.hidden.in_features == fs.pair_size - 2 * n_items
+    assert plain.cost_matrix(fs).shape == (demo.model.n_states, demo.observed.n_slices)
+
+    fixed = Learner([demo], LearnConfig(update="none"), np.random.default_rng(0),
+                    torch.Generator().manual_seed(0))
+    before = fixed.cost_matrix(fs)
+    fixed.step(0)
+    assert np.array_equal(fixed.cost_matrix(fs), before), "a fixed D never moves"
+
+    hand = Learner([demo], LearnConfig(update="none", distance="hand"),
+                   np.random.default_rng(0), torch.Generator().manual_seed(0))
+    expected = np.abs(fs.item_x_int[:, None, :] - fs.item_x_obs[None, :, :]).sum(axis=2)
+    assert np.allclose(hand.cost_matrix(fs), expected, atol=1e-5)
+    with pytest.raises(ImitateError, match="update='none'"):
+        LearnConfig(distance="hand").validate()
+
+
 def test_bad_learning_config_is_rejected(demo):
     with pytest.raises(ImitateError, match="update='gradient'"):
         LearnConfig(update="gradient").validate()
