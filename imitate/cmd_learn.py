@@ -41,8 +41,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--iterations", type=config_option("correspond.config.LearnConfig",
                                                       "iterations"), default=100, metavar="M")
     p.add_argument("--update", choices=UPDATES, default="thesis",
-                   help="thesis (per-node targets, the default), ranking (pairwise hinge) or "
-                   "mmp (maximum margin planning: loss-augmented A*, subgradient steps)")
+                   help="thesis (per-node targets, the default), ranking (pairwise hinge), "
+                   "mmp (maximum margin planning: loss-augmented A*, subgradient steps) or none "
+                   "(D fixed at its seeded start: an ablation)")
     p.add_argument("--trials", type=config_option("correspond.config.InternalModelConfig",
                                                   "trials"), default=1, metavar="N",
                    help="physics trials per (state, action), perturbed after the first; more than "
