@@ -29,6 +29,7 @@ def test_learn_writes_a_verified_recording_and_a_report(tmp_path, capsys):
     assert len(data["iterations"]) == 3
     assert {"current_reward", "new_reward", "nodes_expanded"} <= set(data["iterations"][0])
     assert all(r["current_reward"] <= 0 for r in data["iterations"])
+    assert data["closed_loop"] is False and data["final_replans"] == [0]
     verify = subprocess.run([str(RERUN), "rrd", "verify", str(out)], capture_output=True,
                             text=True)
     assert verify.returncode == 0, verify.stderr

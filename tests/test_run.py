@@ -29,12 +29,14 @@ def test_run_writes_one_recording_with_every_stage(tmp_path, capsys):
     out, report = tmp_path / "run.rrd", tmp_path / "run.json"
     code = main([
         "run", "--objects", "1", "--iterations", "5", "--locations", "5", "--episodes", "300",
-        "--cache", str(tmp_path / "cache"), "--out", str(out), "--report", str(report),
+        "--closed-loop", "--cache", str(tmp_path / "cache"), "--out", str(out),
+        "--report", str(report),
     ])
     data = json.loads(report.read_text())
     assert code == (0 if data["success"] else 1)
     assert data["success"] == (data["final_reward"] == 0.0)
     assert data["final_reward"] <= 0.0
+    assert data["execution"]["closed_loop"] is True and data["execution"]["replans"] >= 0
     assert set(data["stage_seconds"]) == {"demonstrate", "observe", "model", "learn",
                                           "execute", "behaviours", "record"}
     assert 1 <= data["iterations"] <= 5 and len(data["rewards"]) == data["iterations"]
