@@ -234,21 +234,27 @@ class Learner:
             loss.backward()
             self.optimiser.step()
 
-    def loss_augmented_search(self, k: int, reference: SearchResult) -> SearchResult:
-        """A* from the start under D lowered by the margin off `reference`'s path."""
+    def loss_augmented_search(self, k: int, reference: SearchResult) -> tuple[SearchResult, float]:
+        """A* from the start under D lowered by the margin off `reference`'s path, and by how
+        much the reference's summed D exceeds that path's loss-augmented cost (>= 0; 0 when the
+        reference wins by its loss)."""
         d = self.demos[k]
-        cost = loss_augmented_cost(self.cost_matrix(d.features), reference.path,
-                                   self.config.margin)
-        heuristic = layer_min_heuristic(cost) if self.config.layer_heuristic else None
-        return astar(d.model.successors, cost, d.model.start, heuristic=heuristic)
+        cost = self.cost_matrix(d.features)
+        augmented = loss_augmented_cost(cost, reference.path, self.config.margin)
+        heuristic = layer_min_heuristic(augmented) if self.config.layer_heuristic else None
+        worst = astar(d.model.successors, augmented, d.model.start, heuristic=heuristic)
+        ref = np.array(reference.path)
+        return worst, float(cost[ref[:, 0], ref[:, 1]].sum()) - worst.cost
 
     def _mmp_update(self, terms) -> None:
         params = list(self.net.parameters())
         lam = self.config.regularisation
         for t in range(self.config.train_steps):
-            violating = [(k, better, self.loss_augmented_search(k, better), w)
-                         for k, better, _, w in terms]
-            violating = [v for v in violating if v[2].path != v[1].path]
+            violating = []
+            for k, better, _, w in terms:
+                worst, violation = self.loss_augmented_search(k, better)
+                if violation > 1e-9:
+                    violating.append((k, better, worst, w))
             if not violating:
                 return
             for p in params:
