@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar
 
+from world.errors import ImitateError
 from world.fields import Rule, Rules, check_fields
 
 MAX_ITEMS = 3  # items of a layout the pusher learns on: its model has L**(items + 1) states
@@ -35,7 +36,8 @@ class InternalModelConfig:
 
 
 
-UPDATES = ("thesis", "margin")
+UPDATES = ("thesis", "ranking", "mmp", "none")  # none: D stays as it starts (an ablation)
+DISTANCES = ("net", "hand")  # hand: the summed |x| difference, nothing learned (an ablation)
 
 
 @dataclass(frozen=True)
@@ -47,11 +49,21 @@ class LearnConfig:
     step_fraction: float = 0.5
     learning_rate: float = 0.01
     train_steps: int = 150
+    # `mmp`: the subgradient step alpha_0 (alpha_t = alpha_0 / sqrt(t + 1), t < train_steps)
+    # and lambda of the L2 term on D's parameters.
+    mmp_step_size: float = 1.0
+    regularisation: float = 1e-3
     hidden: int = 32
     stop_after_solved: int = 0  # stop once exploitation earned 0 this many times in a row
     # A* led by `correspond.search.layer_min_heuristic`: admissible, so the same path costs,
     # with far fewer nodes settled on large models (docs/results.md has the figures).
     layer_heuristic: bool = False
+    # Execute the learned policy closed loop (`correspond.execute.execute_replanning`): read the
+    # state back after each primitive and search the rest again where it is not the planned one.
+    closed_loop: bool = False
+    # Ablations: D without the difference features of `correspond.features`, or a hand-made D.
+    difference_features: bool = True
+    distance: str = "net"
 
     FIELDS: ClassVar[Rules] = {
         "iterations": Rule(1, 10_000),
@@ -61,13 +73,21 @@ class LearnConfig:
         "step_fraction": Rule(0.0, 1.0, open_lo=True),
         "learning_rate": Rule(0.0, 1.0, open_lo=True),
         "train_steps": Rule(1, 100_000),
+        "mmp_step_size": Rule(0.0, 100.0, open_lo=True),
+        "regularisation": Rule(0.0, 10.0),
         "hidden": Rule(1, 4096),
         "stop_after_solved": Rule(0, 10_000),
         "layer_heuristic": Rule(doc="lead A* by the layer-minimum heuristic"),
+        "closed_loop": Rule(doc="execute the learned policy closed loop, replanning"),
+        "difference_features": Rule(doc="give D the per-item differences as features"),
+        "distance": Rule(choices=DISTANCES),
     }
 
     def validate(self) -> LearnConfig:
         check_fields(self)
+        if self.distance == "hand" and self.update != "none":
+            raise ImitateError(f"LearnConfig.distance='hand' has nothing to learn but update="
+                               f"{self.update!r}; give update='none' with it")
         return self
 
 

@@ -11,6 +11,7 @@ from pathlib import Path
 from rerun.chunk import RrdReader
 
 from behaviours.log import CURVES_PATH
+from behaviours.report import kind_text
 from correspond.log import EXECUTION_PATH, INTERNAL_MODEL_PATH, REWARD_CURRENT_PATH, SEARCH_PATH
 from imitate.cli import main
 
@@ -28,12 +29,14 @@ def test_run_writes_one_recording_with_every_stage(tmp_path, capsys):
     out, report = tmp_path / "run.rrd", tmp_path / "run.json"
     code = main([
         "run", "--objects", "1", "--iterations", "5", "--locations", "5", "--episodes", "300",
-        "--cache", str(tmp_path / "cache"), "--out", str(out), "--report", str(report),
+        "--closed-loop", "--cache", str(tmp_path / "cache"), "--out", str(out),
+        "--report", str(report),
     ])
     data = json.loads(report.read_text())
     assert code == (0 if data["success"] else 1)
     assert data["success"] == (data["final_reward"] == 0.0)
     assert data["final_reward"] <= 0.0
+    assert data["execution"]["closed_loop"] is True and data["execution"]["replans"] >= 0
     assert set(data["stage_seconds"]) == {"demonstrate", "observe", "model", "learn",
                                           "execute", "behaviours", "record"}
     assert 1 <= data["iterations"] <= 5 and len(data["rewards"]) == data["iterations"]
@@ -54,6 +57,12 @@ def test_run_writes_one_recording_with_every_stage(tmp_path, capsys):
     assert "/observe/model" in paths
     n_behaviours = data["behaviours"]["instances"]
     assert n_behaviours >= 1
+    kinds = [data["behaviours"][k] for k in ("moves_item", "moves_cart", "starts_at_end")]
+    assert sum(k["count"] for k in kinds) == n_behaviours
+    assert sum(k["reached"] for k in kinds) == data["behaviours"]["reached"]
+    assert all(0 <= k["reached"] <= k["count"] for k in kinds)
+    flat = " ".join(printed.replace("\u2502", " ").split())  # the table's text, unwrapped
+    assert kind_text(data["behaviours"]) in flat
     assert {f"/{CURVES_PATH}/{k}" for k in range(n_behaviours)} <= paths
     assert f"/{CURVES_PATH}/{n_behaviours}" not in paths
     blueprints = RrdReader(out).blueprints()
