@@ -49,7 +49,7 @@ FORMAT = "imitate.segmenter"
 VERSION = 1
 DEFAULT_WEIGHTS = "segmenter.pt"
 MIN_EPISODES = len(TASKS)
-BATCH_FRAMES = 32
+BATCH_FRAMES = 8  # a batch's activations stay in cache
 HUE_BLUR_PX = 5  # box filter before reading an object pixel's hue: noise averages out
 MIXED_REGION_FRAC = 0.3
 # The colour each class is painted with in the canonical rendering; object pixels take the
@@ -315,21 +315,61 @@ class Classified:
     marker_margin: np.ndarray  # (T, h, w) float32
 
 
+def _raw_stem(net: SegmenterNet) -> tuple[torch.Tensor, torch.Tensor]:
+    """The stem's weight and bias for raw 0-255 pixels: the input scaling folded in, so
+    frames go to the network with one uint8 -> float conversion."""
+    w, b = net.stem.weight, net.stem.bias
+    return ((w / 255.0).contiguous(memory_format=torch.channels_last),
+            b - 0.5 * w.sum(dim=(1, 2, 3)))
+
+
+def _quarter_logits(net: SegmenterNet, stem: tuple[torch.Tensor, torch.Tensor],
+                    frames: np.ndarray) -> torch.Tensor:
+    """(B, H, W, 3) uint8 -> the head's output as (B, K, 2, 2, H/4, W/4) logits, contiguous
+    class planes (sub-pixel (i, j) of quarter-resolution cell (y, x) is half-resolution pixel
+    (2y + i, 2x + j)); bottom and right edges repeated up to multiples of 4."""
+    h, w = frames.shape[1:3]
+    pad_h, pad_w = -h % 4, -w % 4
+    if pad_h or pad_w:
+        frames = np.pad(frames, ((0, 0), (0, pad_h), (0, pad_w), (0, 0)), mode="edge")
+    x = torch.from_numpy(np.ascontiguousarray(frames)).permute(0, 3, 1, 2).float()
+    f = F.conv2d(x, stem[0], stem[1], stride=4).relu_()
+    for conv in net.body:
+        f = conv(f).add_(f).relu_()
+    out = net.head(f).contiguous()
+    b, _, qh, qw = out.shape
+    return out.view(b, len(CLASSES), 2, 2, qh, qw)
+
+
+def _half(planes: torch.Tensor, h: int, w: int) -> np.ndarray:
+    """(B, 2, 2, qh, qw) sub-pixel planes -> (B, h, w) half-resolution maps."""
+    b, _, _, qh, qw = planes.shape
+    return planes.permute(0, 3, 1, 4, 2).reshape(b, 2 * qh, 2 * qw)[:, :h, :w].numpy()
+
+
 def classify(net: SegmenterNet, frames: np.ndarray, batch: int = BATCH_FRAMES) -> Classified:
-    """(T, H, W, 3) uint8 frames -> classes and margins at (ceil(H/2), ceil(W/2))."""
+    """(T, H, W, 3) uint8 frames -> classes and margins at (ceil(H/2), ceil(W/2)); the class
+    reductions run plane by plane at quarter resolution, before the sub-pixel shuffle."""
     t_n, h, w, _ = frames.shape
     shape = (t_n, (h + 1) // 2, (w + 1) // 2)
     classes = np.empty(shape, np.uint8)
     obj, marker = np.empty(shape, np.float32), np.empty(shape, np.float32)
     with torch.inference_mode():
+        stem = _raw_stem(net)
         for a in range(0, t_n, batch):
-            logits = net(_to_input(frames[a : a + batch]))[:, :, : shape[1], : shape[2]]
-            o, m = logits[:, OBJECT], logits[:, MARKER]
-            rest = logits[:, NOT_OBJECT].amax(dim=1)
-            obj[a : a + batch] = (torch.maximum(o, m) - rest).numpy()
-            marker[a : a + batch] = (m - o).numpy()
-            best = logits.contiguous(memory_format=torch.channels_last).argmax(dim=1)
-            classes[a : a + batch] = best.to(torch.uint8).numpy()
+            q = _quarter_logits(net, stem, frames[a : a + batch])
+            o, m = q[:, OBJECT], q[:, MARKER]
+            rest = q[:, NOT_OBJECT[0]].clone()
+            best_val, best = q[:, 0].clone(), torch.zeros(rest.shape, dtype=torch.uint8)
+            for k in range(1, len(CLASSES)):
+                if k in NOT_OBJECT:
+                    torch.maximum(rest, q[:, k], out=rest)
+                better = q[:, k] > best_val
+                best_val = torch.where(better, q[:, k], best_val)
+                best[better] = k
+            obj[a : a + batch] = _half(torch.maximum(o, m) - rest, *shape[1:])
+            marker[a : a + batch] = _half(m - o, *shape[1:])
+            classes[a : a + batch] = _half(best, *shape[1:])
     return Classified(classes, obj, marker)
 
 
@@ -361,16 +401,26 @@ def _region_colours(obj: np.ndarray, hue_code: np.ndarray) -> np.ndarray:
 def canonical(seen: Classified, t: int, frame: np.ndarray) -> np.ndarray:
     """Frame t's reading -> the full-size canonical rendering: the agent's classes, objects
     where the smooth object margin is positive (in the palette colour of the filtered hue),
-    markers where the marker margin is too."""
+    markers where the marker margin is too. Hues are read only in the box around the
+    objects."""
     h, w = frame.shape[:2]
     code = _upscaled(seen.classes[t], h, w, smooth=False)
     code[code == OBJECT] = 0
     obj = _upscaled(seen.object_margin[t], h, w, smooth=True) > 0
     if obj.any():
-        hsv = cv2.cvtColor(cv2.blur(frame, (HUE_BLUR_PX, HUE_BLUR_PX)), cv2.COLOR_RGB2HSV)
-        code = np.where(obj, _region_colours(obj, cv2.LUT(hsv[..., 0], HUE_CODE)), code)
-        code[obj & (_upscaled(seen.marker_margin[t], h, w, smooth=True) > 0)] = MARKER
-    return cv2.merge([cv2.LUT(code, CODE_RGB[:, c]) for c in range(3)])
+        x, y, bw, bh = cv2.boundingRect(obj.view(np.uint8))
+        r = HUE_BLUR_PX // 2
+        x0, y0, x1, y1 = max(x - r, 0), max(y - r, 0), min(x + bw + r, w), min(y + bh + r, h)
+        hsv = cv2.cvtColor(cv2.blur(frame[y0:y1, x0:x1], (HUE_BLUR_PX, HUE_BLUR_PX)),
+                           cv2.COLOR_RGB2HSV)
+        box = (slice(y, y + bh), slice(x, x + bw))
+        inner = (slice(y - y0, y - y0 + bh), slice(x - x0, x - x0 + bw))
+        o = obj[box]
+        colours = _region_colours(o, cv2.LUT(hsv[inner][..., 0], HUE_CODE))
+        code[box] = np.where(o, colours, code[box])
+        marker = o & (_upscaled(seen.marker_margin[t], h, w, smooth=True)[box] > 0)
+        code[box][marker] = MARKER
+    return cv2.LUT(cv2.merge([code, code, code]), CODE_RGB.reshape(256, 1, 3))
 
 
 def bins_from_classes(classes: np.ndarray, frames: np.ndarray, camera: CameraModel
