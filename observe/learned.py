@@ -398,13 +398,26 @@ def _region_colours(obj: np.ndarray, hue_code: np.ndarray) -> np.ndarray:
     return np.where(keep, second_code, top_code)
 
 
+def _one_agent(classes: np.ndarray) -> np.ndarray:
+    """Classes with the agent (palm, finger, pusher) kept in its largest connected region
+    only: stray agent pixels along an item's outline would make it look clipped by the
+    hand."""
+    agent = (classes >= PALM) & (classes <= PUSHER)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(agent.view(np.uint8), connectivity=8)
+    if n <= 2:
+        return classes
+    largest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    return np.where(agent & (labels != largest), 0, classes).astype(np.uint8)
+
+
 def canonical(seen: Classified, t: int, frame: np.ndarray) -> np.ndarray:
-    """Frame t's reading -> the full-size canonical rendering: the agent's classes, objects
+    """Frame t's reading -> the full-size canonical rendering: the agent's classes (its
+    largest region), objects
     where the smooth object margin is positive (in the palette colour of the filtered hue),
     markers where the marker margin is too. Hues are read only in the box around the
     objects."""
     h, w = frame.shape[:2]
-    code = _upscaled(seen.classes[t], h, w, smooth=False)
+    code = _upscaled(_one_agent(seen.classes[t]), h, w, smooth=False)
     code[code == OBJECT] = 0
     obj = _upscaled(seen.object_margin[t], h, w, smooth=True) > 0
     if obj.any():

@@ -80,6 +80,8 @@ class SegmentConfig:
     noisy_position_m: float = 0.0005
     noisy_window_frames: int = 7
     noisy_min_segment_frames: int = 7
+    rest_radius_sigmas: float = 3.5
+    rest_min_frames: int = 8
 
     FIELDS: ClassVar[Rules] = {
         "gravity_mps2": Rule(0.0, 50.0, "m/s^2", open_lo=True),
@@ -104,6 +106,9 @@ class SegmentConfig:
         "noisy_window_frames": Rule(1, 101, doc="the shortest smoothing window on noisy tracks"),
         "noisy_min_segment_frames": Rule(1, 1000, doc="label runs shorter than this merge where "
                                          "tracks are noisy"),
+        "rest_radius_sigmas": Rule(0.0, 100.0, doc="a noisy track rests while it stays this "
+                                   "many noise sigmas from its run's mean"),
+        "rest_min_frames": Rule(1, 10_000, doc="the shortest run held at rest"),
     }
 
     def validate(self) -> SegmentConfig:
@@ -326,6 +331,24 @@ def _smooth_along_time(p: np.ndarray, window: int) -> np.ndarray:
     return savgol_filter(p, window, 2, axis=0, mode="interp")
 
 
+def rest_runs(p: np.ndarray, radius_m: float, min_frames: int) -> list[tuple[int, int]]:
+    """Half-open frame runs of at least `min_frames` over which a (T, 2) noisy position
+    stays within `radius_m` of the run's mean: an object at rest. Its position is held at
+    that mean there, so noise cannot read as motion; it moves again once a sample leaves the
+    radius (hysteresis: the radius is wider than the noise, the run's mean firmer than one
+    sample)."""
+    runs, a, total = [], 0, p[0].copy()
+    for t in range(1, len(p) + 1):
+        if t < len(p) and np.linalg.norm(p[t] - total / (t - a)) < radius_m:
+            total += p[t]
+            continue
+        if t - a >= min_frames:
+            runs.append((a, t))
+        if t < len(p):
+            a, total = t, p[t].copy()
+    return runs
+
+
 def _denoise_tracks(p: np.ndarray, angle: np.ndarray, fl: Fluents, cfg: SegmentConfig
                     ) -> tuple[np.ndarray, np.ndarray, float]:
     """Positions and angles of the tracks whose measurements are noisy (above
@@ -340,7 +363,10 @@ def _denoise_tracks(p: np.ndarray, angle: np.ndarray, fl: Fluents, cfg: SegmentC
     for k in np.flatnonzero(pos_noise > cfg.noisy_position_m):
         worst = max(worst, float(pos_noise[k]))
         w = smoothing_window(pos_noise[k], REST_SPEED_MPS, dt, cfg.noisy_window_frames)
+        held = rest_runs(p[:, k], cfg.rest_radius_sigmas * pos_noise[k], cfg.rest_min_frames)
         p[:, k] = _smooth_along_time(p[:, k], w)
+        for a, b in held:
+            p[a:b, k] = p[a:b, k].mean(axis=0)
         w = smoothing_window(ang_noise[k], REST_OMEGA_RADPS, dt, cfg.noisy_window_frames)
         angle[:, k] = _smooth_along_time(median_filter(angle[:, k], w, mode="nearest"), w)
     return p, angle, worst

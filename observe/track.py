@@ -7,7 +7,9 @@ with the hand (the only occluder), and a detection nobody claims is first given 
 track of its colour and shape (re-identification) before it may start a new track.
 
 At the end, tracks that never moved and were seen only now and then are dropped: static
-shapes that flicker in and out of detection (distractors), not objects.
+shapes that flicker in and out of detection (distractors), not objects; so are tracks under
+`FRAGMENT_SIZE_FRAC` of the largest track's size (a generated scene's items differ in size by
+at most a factor of 2): specks of noise and torn-off outline pieces.
 
 Objects clipped by the hand are measured by fitting the track's known size to the outline
 points that border the background (not the hand): a circle for balls, a square for blocks.
@@ -40,6 +42,7 @@ BLOB_MAX_AREA_RATIO = 1.4  # a blob bigger than its tracks' areas allow holds an
 FRAGMENT_FRAC = 0.75  # closer to a claimed same-colour detection than this times its size
 PHANTOM_STILL_PX = 3.0  # a track whose points all lie this close (or half its size) ...
 PHANTOM_SEEN_FRAC = 0.5  # ... and that was seen in fewer of its frames is dropped
+FRAGMENT_SIZE_FRAC = 0.35  # a track this much smaller than the largest is a fragment's
 
 
 @dataclass(frozen=True)
@@ -365,7 +368,9 @@ class Tracker:
                 and len(tr.rows) < PHANTOM_SEEN_FRAC * span)
 
     def finish(self) -> Tracks:
-        kept = [tr for tr in self.tracks if not self._phantom(tr)]
+        largest = max((tr.size for tr in self.tracks), default=0.0)
+        kept = [tr for tr in self.tracks if not self._phantom(tr)
+                and not 0 < tr.size < FRAGMENT_SIZE_FRAC * largest]
         t_n, k_n = self.frame, len(kept)
         xy = np.full((t_n, k_n, 2), np.nan)
         angle = np.full((t_n, k_n), np.nan)
