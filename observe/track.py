@@ -3,8 +3,9 @@
 Association is a Hungarian assignment (`scipy.optimize.linear_sum_assignment`) of detections to
 tracks, gated by colour, shape and distance to a constant-velocity prediction. The world has a
 fixed set of objects, so a track never dies: one hidden under the hand is predicted to move
-with the hand (the only occluder), and a detection nobody claims is first given to an unclaimed
-track of its colour and shape (re-identification) before it may start a new track.
+with the hand (the only occluder) and is reported there, as clipped, for up to
+`COAST_FRAMES`; a detection nobody claims is first given to an unclaimed track of its colour
+and shape (re-identification) before it may start a new track.
 
 At the end, tracks that never moved and were seen only now and then are dropped: static
 shapes that flicker in and out of detection (distractors), not objects; so are tracks under
@@ -42,6 +43,7 @@ BLOB_MAX_AREA_RATIO = 1.4  # a blob bigger than its tracks' areas allow holds an
 FRAGMENT_FRAC = 0.75  # closer to a claimed same-colour detection than this times its size
 PHANTOM_STILL_PX = 3.0  # a track whose points all lie this close (or half its size) ...
 PHANTOM_SEEN_FRAC = 0.5  # ... and that was seen in fewer of its frames is dropped
+COAST_FRAMES = 90  # a hidden item moves with the hand that hid it for at most this long
 FRAGMENT_SIZE_FRAC = 0.35  # a track this much smaller than the largest is a fragment's
 
 
@@ -339,6 +341,10 @@ class Tracker:
                             < tr.size + 20.0)
                     tr.carry_offset = ((tr.x - prev_agent[0], tr.y - prev_agent[1]) if near
                                        else None)
+                if (tr.carry_offset is not None and agent is not None
+                        and self.frame - tr.last_frame <= COAST_FRAMES):
+                    x, y = self._predict(tr, agent)
+                    tr.rows[self.frame] = (x, y, math.nan, True)
                 continue
             if d.partial:
                 d = refine_partial(d, tr.shape, tr.size, tr.angle)

@@ -124,3 +124,19 @@ def test_bad_weights_on_the_command_line(tmp_path: Path, capsys):
     code = main(["train-perception", "--episodes", "2", "--out", str(tmp_path / "w.pt")])
     err = capsys.readouterr().err
     assert code == 2 and "too few" in err and not (tmp_path / "w.pt").exists()
+
+
+def test_stray_agent_pixels_leave_the_canonical_rendering():
+    """Only the agent's largest region is painted as the agent: a speck of palm class beside
+    an item would make the item look clipped by the hand."""
+    from observe.learned import FINGER, PALM, _one_agent
+
+    classes = np.zeros((40, 60), np.uint8)
+    classes[2:12, 2:14] = PALM
+    classes[12:14, 2:14] = FINGER
+    classes[30:32, 40:42] = PALM  # a stray speck
+    classes[25:29, 30:34] = OBJECT
+    out = _one_agent(classes)
+    assert (out[30:32, 40:42] == 0).all()
+    assert (out[2:14, 2:14] == classes[2:14, 2:14]).all()
+    assert (out[25:29, 30:34] == OBJECT).all()

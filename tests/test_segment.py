@@ -91,3 +91,19 @@ def test_tracks_match_truth_objects_by_position():
     tracks = truth[:, order] + rng.normal(0, 0.01, truth[:, order].shape)
     tracks[5:9, 1] = np.nan
     assert sorted(match_tracks(tracks, truth)) == [(0, 2), (1, 0), (2, 1)]
+
+
+def test_a_noisy_item_at_rest_is_held_still_until_it_moves():
+    """Rest runs: jitter of a still item stays inside the run; the run ends within a few
+    frames of the item starting to move, and the moving part is not held."""
+    from observe.segment import rest_runs
+
+    rng = np.random.default_rng(0)
+    sigma = 0.01
+    p = np.zeros((120, 2))
+    p[60:, 0] = 0.02 * np.arange(60)  # 2 cm per frame from frame 60
+    p += rng.normal(0.0, sigma, p.shape)
+    runs = rest_runs(p, 3.5 * sigma, 8)
+    assert runs[0][0] == 0 and 58 <= runs[0][1] <= 63
+    assert all(b <= 63 for _, b in runs)
+    assert rest_runs(p, 0.0, 8) == []

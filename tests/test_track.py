@@ -214,3 +214,50 @@ def test_identity_kept_through_the_crossing_on_hard_pictures(visuals):
     s = tracking_scores(obs.tracks, episode.truth, episode.camera)
     assert s.id_switches == 0
     assert s.misses <= 0.02 * s.targets
+
+
+def _ball(xy, area=200.0, partial=False):
+    from observe.records import Detection
+
+    size = 2.0 * math.sqrt(area / math.pi)
+    return Detection("green", "ball", xy, math.nan, size, area,
+                     (int(xy[0] - size / 2), int(xy[1] - size / 2), int(size), int(size)),
+                     partial)
+
+
+def _hand(xy):
+    from observe.records import Detection
+
+    return Detection("hand", "agent", xy, math.nan, 30.0, 600.0,
+                     (int(xy[0]) - 15, int(xy[1]) - 15, 30, 30))
+
+
+def test_specks_far_smaller_than_the_items_are_not_tracks(episode):
+    """A track whose size is under a third of the largest track's is a fragment's: dropped,
+    while an item of half the largest size stays."""
+    from observe.records import FrameDetections
+
+    frames = [FrameDetections((_ball((100.0, 100.0)), _ball((200.0, 100.0), 50.0),
+                               _ball((150.0 + t, 150.0), 10.0)), None) for t in range(30)]
+    tracks = track(frames, episode.camera, episode.frame_period_s)
+    assert tracks.n_tracks == 2
+    assert sorted(np.round(tracks.size_px)) == [8, 16]
+
+
+def test_an_item_hidden_in_the_hand_is_reported_moving_with_it(episode):
+    """Carried out of sight, an item's track follows the hand (clipped) instead of leaving a
+    gap, and picks up its detections again when it shows."""
+    from observe.records import FrameDetections
+
+    frames = []
+    for t in range(40):
+        hand = (100.0 + 3.0 * t, 80.0)
+        seen = t < 10 or t >= 30
+        item = _ball((hand[0], hand[1] + 20.0), partial=t >= 8) if seen else None
+        frames.append(FrameDetections((item,) if item else (), _hand(hand)))
+    tracks = track(frames, episode.camera, episode.frame_period_s)
+    assert tracks.n_tracks == 1
+    hidden = slice(10, 30)
+    assert np.isfinite(tracks.xy_px[hidden, 0, 0]).all() and tracks.partial[hidden, 0].all()
+    expected = np.array([[100.0 + 3.0 * t, 100.0] for t in range(10, 30)])
+    assert np.abs(tracks.xy_px[hidden, 0] - expected).max() < 4.0
