@@ -9,7 +9,7 @@ from itertools import islice
 import cv2
 
 from observe.detect import detect_bins
-from observe.pipeline import detect_all
+from observe.pipeline import detect_all, drop_still_decoys
 from observe.track import track
 from world.demonstrator import demonstration_script, run_demonstration
 from world.episode import run_episode
@@ -56,6 +56,7 @@ def perception_learned_fps(quick: bool) -> float:
     for _ in range(1 if quick else 3):
         start = time.perf_counter()
         bins, detections = detect_all(frames, episode.camera, "learned")
-        track(detections, episode.camera, episode.frame_period_s, bins)
+        drop_still_decoys(track(detections, episode.camera, episode.frame_period_s, bins),
+                          frames)
         best = max(best, len(frames) / (time.perf_counter() - start))
     return best

@@ -31,7 +31,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from observe.detect import HUE_CLASS, detect_bins
-from observe.records import BinObservation
+from observe.records import BinObservation, Tracks
 from world.camera import CameraModel
 from world.demonstrator import run_demonstration
 from world.errors import ImitateError, SceneError
@@ -434,6 +434,66 @@ def canonical(seen: Classified, t: int, frame: np.ndarray) -> np.ndarray:
         marker = o & (_upscaled(seen.marker_margin[t], h, w, smooth=True)[box] > 0)
         code[box][marker] = MARKER
     return cv2.LUT(cv2.merge([code, code, code]), CODE_RGB.reshape(256, 1, 3))
+
+
+STILL_PX = 3.0  # a track whose points all lie this close to their median never moved
+ITEM_NOTCH_FRAC = 0.15  # balls and blocks have at most one notch this deep ...
+ITEM_MIN_FILL = 0.6  # ... fill their minimum-area rectangle (a disc: 0.79) ...
+ITEM_MAX_ASPECT = 1.5  # ... are about as long as wide ...
+ITEM_MIN_FULL = 0.7  # ... and have no hole but a ball's marker
+DECOY_MARGIN_PX = 4
+DECOY_MIN_SATURATION = 130  # an item's saturation (bins' pale fill stays below)
+COLOURS_ARRAY = np.array(COLOURS)
+
+
+def still_decoys(tracks: Tracks, frames: np.ndarray) -> list[bool]:
+    """Per track, whether it is a static distractor: never in a bin (where items pile up and
+    come to rest), it never moved
+    (95% of its points within `STILL_PX` or half its size of their median), and the mean of
+    the frames around it (noise averaged away over the whole episode) shows a shape no ball or
+    block has in the track's colour (a ring, bar, cross or triangle: not convex, not filling
+    its rectangle, elongated, or with a hole)."""
+    out = []
+    h, w = frames.shape[1:3]
+    for k in range(tracks.n_tracks):
+        seen = np.flatnonzero(tracks.visible[:, k])
+        pts = tracks.xy_px[seen, k]
+        if (len(pts) == 0 or (tracks.in_bin[seen, k] >= 0).any() or np.percentile(
+                np.linalg.norm(pts - np.median(pts, axis=0), axis=1), 95)
+                > max(STILL_PX, 0.5 * tracks.size_px[k])):
+            out.append(False)
+            continue
+        cx, cy = np.median(pts, axis=0)
+        r = int(tracks.size_px[k]) + DECOY_MARGIN_PX
+        x0, y0 = max(int(cx) - r, 0), max(int(cy) - r, 0)
+        x1, y1 = min(int(cx) + r + 1, w), min(int(cy) + r + 1, h)
+        mean = frames[:, y0:y1, x0:x1].mean(axis=0).astype(np.uint8)
+        hsv = cv2.cvtColor(mean, cv2.COLOR_RGB2HSV)
+        mask = ((hsv[..., 1] >= DECOY_MIN_SATURATION)
+                & (COLOURS_ARRAY[HUE_CLASS[hsv[..., 0]]] == tracks.colour[k])).astype(np.uint8)
+        contours = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[0]
+        out.append(bool(contours) and not _item_like(max(contours, key=cv2.contourArea), mask))
+    return out
+
+
+def _item_like(contour: np.ndarray, mask: np.ndarray) -> bool:
+    """Whether an outline is a ball's or a block's (`ITEM_*` bounds): at most one deep
+    notch (a ball's marker on its rim; a cross has four), filling its minimum-area rectangle
+    (a triangle fills half), about as long as wide (not a bar), without a hole (a ring)."""
+    area = cv2.contourArea(contour)
+    if area < 4 or len(contour) < 4:
+        return True
+    (_, _), (rw, rh), _ = cv2.minAreaRect(contour)
+    hull = cv2.convexHull(contour, returnPoints=False)
+    defects = cv2.convexityDefects(contour, np.sort(hull, axis=0))
+    deep = 0 if defects is None else int(
+        (defects.reshape(-1, 4)[:, 3] / 256.0 > ITEM_NOTCH_FRAC * max(rw, rh)).sum())
+    filled = np.zeros_like(mask)
+    cv2.drawContours(filled, [contour], -1, 1, -1)
+    full = cv2.countNonZero(filled & mask) / max(cv2.countNonZero(filled), 1)
+    return (deep <= 1 and area / max(rw * rh, 1e-9) >= ITEM_MIN_FILL
+            and max(rw, rh) <= ITEM_MAX_ASPECT * max(min(rw, rh), 1e-9)
+            and full >= ITEM_MIN_FULL)
 
 
 def bins_from_classes(classes: np.ndarray, frames: np.ndarray, camera: CameraModel

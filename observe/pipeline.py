@@ -27,7 +27,7 @@ from observe.segment import (
     match_tracks,
     segment_fluents,
 )
-from observe.track import track
+from observe.track import keep_tracks, track
 from world.camera import CameraModel
 from world.errors import ImitateError
 
@@ -123,6 +123,15 @@ def detect_all(frames: np.ndarray, camera: CameraModel, perception: str,
     return bins, tuple(detector.detect(canonical(seen, t, f)) for t, f in enumerate(frames))
 
 
+def drop_still_decoys(tracks: Tracks, frames: np.ndarray) -> Tracks:
+    """The tracks less those of static distractors (`observe.learned.still_decoys`): the
+    learned segmenter takes some for items, and a static track is what noise averaging over
+    the episode shows clearly."""
+    from observe.learned import still_decoys
+
+    return keep_tracks(tracks, [not d for d in still_decoys(tracks, frames)])
+
+
 def observe_frames(frames: np.ndarray, camera: CameraModel, frame_period_s: float,
                    perception: str = "classic", weights: Path | None = None) -> Observation:
     """Frames (T, H, W, 3) uint8 RGB and the camera model -> the observation, stage by stage.
@@ -150,6 +159,8 @@ def observe_frames(frames: np.ndarray, camera: CameraModel, frame_period_s: floa
     bins, detections = detect_all(frames, camera, chosen, weights)
     seconds["detect"], start = _lap(start)
     tracks = track(detections, camera, frame_period_s, bins)
+    if chosen == "learned":
+        tracks = drop_still_decoys(tracks, frames)
     if not tracks.track_ids:
         raise ImitateError(
             f"no object was found in the {frames.shape[0]} frames of {frames.shape[2]}x"

@@ -269,6 +269,7 @@ def _carried(p: np.ndarray, fl: Fluents, cfg: SegmentConfig, hand: np.ndarray) -
     out = np.zeros((t_n, k_n), dtype=bool)
     if fl.agent != "hand" or not np.isfinite(hand).any():
         return out
+    seen = np.isfinite(hand).all(axis=1)
     hand = _fill_nan(hand)
     offset = p - hand[:, None, :]
     near = np.linalg.norm(offset, axis=-1) < cfg.hand_reach_m
@@ -277,7 +278,7 @@ def _carried(p: np.ndarray, fl: Fluents, cfg: SegmentConfig, hand: np.ndarray) -
     tol = np.where(clipped, cfg.carry_tol_partial_m, cfg.carry_tol_m)
     still = np.zeros((t_n, k_n), dtype=bool)
     still[1:] = np.linalg.norm(offset[1:] - offset[:-1], axis=-1) < tol[1:]
-    ok = near & still
+    ok = near & still & seen[:, None]  # a held position of an unseen hand is not a grasp
     hand_step = np.zeros(t_n)
     hand_step[1:] = np.linalg.norm(hand[1:] - hand[:-1], axis=-1)
     ok |= binary_closing(ok, np.ones((cfg.carry_gap_frames + 1, 1), dtype=bool)) & clipped

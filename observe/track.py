@@ -461,3 +461,14 @@ def track(source: np.ndarray | Sequence[FrameDetections] | Iterable[FrameDetecti
     if tracker.frame == 0:
         raise ImitateError("no frames to track; the input holds no frames")
     return tracker.finish()
+
+
+def keep_tracks(tracks: Tracks, keep: Sequence[bool]) -> Tracks:
+    """The tracks where `keep` is True, renumbered from 0."""
+    idx = [k for k, ok in enumerate(keep) if ok]
+    return replace(
+        tracks, track_ids=tuple(range(len(idx))),
+        colour=tuple(tracks.colour[k] for k in idx), shape=tuple(tracks.shape[k] for k in idx),
+        size_px=tracks.size_px[idx], xy_px=tracks.xy_px[:, idx], angle_rad=tracks.angle_rad[:, idx],
+        visible=tracks.visible[:, idx], partial=tracks.partial[:, idx],
+        in_bin=tracks.in_bin[:, idx])
