@@ -4,6 +4,7 @@ checked on load, the shipped weights on a hard frame, and the command line's bad
 from __future__ import annotations
 
 import itertools
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -140,3 +141,40 @@ def test_stray_agent_pixels_leave_the_canonical_rendering():
     assert (out[30:32, 40:42] == 0).all()
     assert (out[2:14, 2:14] == classes[2:14, 2:14]).all()
     assert (out[25:29, 30:34] == OBJECT).all()
+
+
+def _still_tracks(centres, colour="red"):
+    from observe.records import Tracks
+    from world.camera import CameraModel
+
+    t_n, k_n = 60, len(centres)
+    xy = np.tile(np.array(centres, np.float64)[None], (t_n, 1, 1))
+    return Tracks(tuple(range(k_n)), (colour,) * k_n, ("ball",) * k_n, np.full(k_n, 16.0), xy,
+                  np.full((t_n, k_n), np.nan), np.ones((t_n, k_n), bool),
+                  np.zeros((t_n, k_n), bool), np.full((t_n, k_n), -1, np.int8), "none",
+                  np.full((t_n, 2), np.nan), 1 / 30, CameraModel(200, 100, 100.0), ())
+
+
+def test_a_static_cross_is_a_decoy_and_a_static_ball_with_its_marker_is_not():
+    """Averaged over the episode, the noise goes and the shapes show: a cross (four deep
+    notches), a ring (a hole), a bar (elongated) are distractors; a ball whose marker notches
+    its rim and a block are items."""
+    import cv2
+
+    from observe.learned import still_decoys
+
+    red = (230, 30, 30)
+    img = np.full((100, 200, 3), 235, np.uint8)
+    cv2.circle(img, (25, 30), 8, red, -1)
+    cv2.circle(img, (30, 27), 3, (255, 255, 255), -1)  # the marker, on the rim
+    cv2.rectangle(img, (55, 22), (70, 37), red, -1)
+    cv2.line(img, (92, 22), (108, 38), red, 4)
+    cv2.line(img, (92, 38), (108, 22), red, 4)
+    cv2.circle(img, (140, 30), 6, red, 4)  # a ring as the world draws it: hole 0.56 wide
+    cv2.line(img, (162, 30), (188, 30), red, 5)
+    rng = np.random.default_rng(0)
+    frames = np.clip(img[None] + rng.normal(0, 24, (60, 100, 200, 3)), 0, 255).astype(np.uint8)
+    tracks = _still_tracks([(25, 30), (62, 29), (100, 30), (140, 30), (175, 30)])
+    assert still_decoys(tracks, frames) == [False, False, True, True, True]
+    moving = replace(tracks, xy_px=tracks.xy_px + np.arange(60)[:, None, None])
+    assert not any(still_decoys(moving, frames))
