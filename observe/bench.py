@@ -10,7 +10,7 @@ import cv2
 
 from observe.detect import detect_bins
 from observe.pipeline import detect_all, drop_still_decoys
-from observe.track import track
+from observe.track import LEARNED_TRACKING, track
 from world.demonstrator import demonstration_script, run_demonstration
 from world.episode import run_episode
 from world.generate import generate_scene
@@ -56,7 +56,7 @@ def perception_learned_fps(quick: bool) -> float:
     for _ in range(1 if quick else 3):
         start = time.perf_counter()
         bins, detections = detect_all(frames, episode.camera, "learned")
-        drop_still_decoys(track(detections, episode.camera, episode.frame_period_s, bins),
-                          frames)
+        drop_still_decoys(track(detections, episode.camera, episode.frame_period_s, bins,
+                                LEARNED_TRACKING), frames)
         best = max(best, len(frames) / (time.perf_counter() - start))
     return best

@@ -27,7 +27,7 @@ from observe.segment import (
     match_tracks,
     segment_fluents,
 )
-from observe.track import keep_tracks, track
+from observe.track import LEARNED_TRACKING, keep_tracks, track
 from world.camera import CameraModel
 from world.errors import ImitateError
 
@@ -158,8 +158,10 @@ def observe_frames(frames: np.ndarray, camera: CameraModel, frame_period_s: floa
     chosen = choose_perception(frames[0], perception)
     bins, detections = detect_all(frames, camera, chosen, weights)
     seconds["detect"], start = _lap(start)
-    tracks = track(detections, camera, frame_period_s, bins)
-    if chosen == "learned":
+    learned = chosen == "learned"
+    tracks = track(detections, camera, frame_period_s, bins,
+                   LEARNED_TRACKING if learned else None)
+    if learned:
         tracks = drop_still_decoys(tracks, frames)
     if not tracks.track_ids:
         raise ImitateError(

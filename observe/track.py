@@ -3,14 +3,14 @@
 Association is a Hungarian assignment (`scipy.optimize.linear_sum_assignment`) of detections to
 tracks, gated by colour, shape and distance to a constant-velocity prediction. The world has a
 fixed set of objects, so a track never dies: one hidden under the hand is predicted to move
-with the hand (the only occluder) and is reported there, as clipped, for up to
-`COAST_FRAMES`; a detection nobody claims is first given to an unclaimed track of its colour
-and shape (re-identification) before it may start a new track.
+with the hand (the only occluder) and, with `coast_frames`, is reported there as clipped; a
+detection nobody claims is first given to an unclaimed track of its colour and shape
+(re-identification) before it may start a new track.
 
 At the end, tracks that never moved and were seen only now and then are dropped: static
-shapes that flicker in and out of detection (distractors), not objects; so are tracks under
-`FRAGMENT_SIZE_FRAC` of the largest track's size (a generated scene's items differ in size by
-at most a factor of 2): specks of noise and torn-off outline pieces.
+shapes that flicker in and out of detection (distractors), not objects; with
+`fragment_size_frac`, so are tracks that much smaller than the largest track (a generated
+scene's items differ in size by at most a factor of 2): specks and torn-off outline pieces.
 
 Objects clipped by the hand are measured by fitting the track's known size to the outline
 points that border the background (not the hand): a circle for balls, a square for blocks.
@@ -43,8 +43,6 @@ BLOB_MAX_AREA_RATIO = 1.4  # a blob bigger than its tracks' areas allow holds an
 FRAGMENT_FRAC = 0.75  # closer to a claimed same-colour detection than this times its size
 PHANTOM_STILL_PX = 3.0  # a track whose points all lie this close (or half its size) ...
 PHANTOM_SEEN_FRAC = 0.5  # ... and that was seen in fewer of its frames is dropped
-COAST_FRAMES = 90  # a hidden item moves with the hand that hid it for at most this long
-FRAGMENT_SIZE_FRAC = 0.35  # a track this much smaller than the largest is a fragment's
 
 
 @dataclass(frozen=True)
@@ -52,7 +50,9 @@ class TrackConfig:
     """Gates in pixels: `gate_px + gate_size_frac * size + gate_speed_frac * speed`, growing
     by `gate_growth_px` per missed frame (capped at `max_growth_frames`). A detection whose
     shape class differs from the track's costs `shape_penalty_px` more (shape is the least
-    reliable cue: a tilted block in flight can look round for a frame)."""
+    reliable cue: a tilted block in flight can look round for a frame). `coast_frames` and
+    `fragment_size_frac` are for pictures where items hide and fragments appear
+    (`LEARNED_TRACKING`)."""
 
     gate_px: float = 6.0
     gate_size_frac: float = 0.6
@@ -60,6 +60,8 @@ class TrackConfig:
     gate_growth_px: float = 3.0
     max_growth_frames: int = 10
     shape_penalty_px: float = 8.0
+    coast_frames: int = 0
+    fragment_size_frac: float = 0.0
 
     FIELDS: ClassVar[Rules] = {
         "gate_px": Rule(0.0, 1000.0, "px"),
@@ -68,6 +70,10 @@ class TrackConfig:
         "gate_growth_px": Rule(0.0, 1000.0, "px"),
         "max_growth_frames": Rule(0, 10_000),
         "shape_penalty_px": Rule(0.0, 1000.0, "px"),
+        "coast_frames": Rule(0, 10_000, doc="frames an item hidden in the hand is reported "
+                             "where the hand takes it (0: left unseen)"),
+        "fragment_size_frac": Rule(0.0, 1.0, doc="tracks under this fraction of the largest "
+                                   "track's size are dropped (0: none)"),
     }
 
     def validate(self) -> TrackConfig:
@@ -342,7 +348,7 @@ class Tracker:
                     tr.carry_offset = ((tr.x - prev_agent[0], tr.y - prev_agent[1]) if near
                                        else None)
                 if (tr.carry_offset is not None and agent is not None
-                        and self.frame - tr.last_frame <= COAST_FRAMES):
+                        and self.frame - tr.last_frame <= self.cfg.coast_frames):
                     x, y = self._predict(tr, agent)
                     tr.rows[self.frame] = (x, y, math.nan, True)
                 continue
@@ -376,7 +382,7 @@ class Tracker:
     def finish(self) -> Tracks:
         largest = max((tr.size for tr in self.tracks), default=0.0)
         kept = [tr for tr in self.tracks if not self._phantom(tr)
-                and not 0 < tr.size < FRAGMENT_SIZE_FRAC * largest]
+                and not 0 < tr.size < self.cfg.fragment_size_frac * largest]
         t_n, k_n = self.frame, len(kept)
         xy = np.full((t_n, k_n, 2), np.nan)
         angle = np.full((t_n, k_n), np.nan)
@@ -407,6 +413,10 @@ class Tracker:
             camera=self.camera,
             bins=self.bins,
         )
+
+
+# The learned segmenter's pictures: items vanish in the hand and specks become tracks.
+LEARNED_TRACKING = TrackConfig(coast_frames=90, fragment_size_frac=0.35)
 
 
 def _fragment_of(d: Detection, claimed: list[tuple[int, Detection]], tracks: list[_Track]

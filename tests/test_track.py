@@ -10,7 +10,7 @@ import pytest
 
 from observe.metrics import tracking_scores
 from observe.pipeline import observe_frames
-from observe.track import fit_circle, fit_square, track
+from observe.track import LEARNED_TRACKING, fit_circle, fit_square, track
 from world.controllers import hand_to, hand_wait
 from world.demonstrator import run_demonstration
 from world.episode import run_episode
@@ -233,20 +233,21 @@ def _hand(xy):
 
 
 def test_specks_far_smaller_than_the_items_are_not_tracks(episode):
-    """A track whose size is under a third of the largest track's is a fragment's: dropped,
-    while an item of half the largest size stays."""
+    """On learned pictures a track whose size is under a third of the largest track's is a
+    fragment's: dropped, while an item of half the largest size stays."""
     from observe.records import FrameDetections
 
     frames = [FrameDetections((_ball((100.0, 100.0)), _ball((200.0, 100.0), 50.0),
                                _ball((150.0 + t, 150.0), 10.0)), None) for t in range(30)]
-    tracks = track(frames, episode.camera, episode.frame_period_s)
+    assert track(frames, episode.camera, episode.frame_period_s).n_tracks == 3
+    tracks = track(frames, episode.camera, episode.frame_period_s, config=LEARNED_TRACKING)
     assert tracks.n_tracks == 2
     assert sorted(np.round(tracks.size_px)) == [8, 16]
 
 
 def test_an_item_hidden_in_the_hand_is_reported_moving_with_it(episode):
-    """Carried out of sight, an item's track follows the hand (clipped) instead of leaving a
-    gap, and picks up its detections again when it shows."""
+    """On learned pictures an item carried out of sight has its track follow the hand
+    (clipped) instead of leaving a gap, and pick up its detections again when it shows."""
     from observe.records import FrameDetections
 
     frames = []
@@ -255,7 +256,7 @@ def test_an_item_hidden_in_the_hand_is_reported_moving_with_it(episode):
         seen = t < 10 or t >= 30
         item = _ball((hand[0], hand[1] + 20.0), partial=t >= 8) if seen else None
         frames.append(FrameDetections((item,) if item else (), _hand(hand)))
-    tracks = track(frames, episode.camera, episode.frame_period_s)
+    tracks = track(frames, episode.camera, episode.frame_period_s, config=LEARNED_TRACKING)
     assert tracks.n_tracks == 1
     hidden = slice(10, 30)
     assert np.isfinite(tracks.xy_px[hidden, 0, 0]).all() and tracks.partial[hidden, 0].all()
