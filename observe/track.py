@@ -3,11 +3,14 @@
 Association is a Hungarian assignment (`scipy.optimize.linear_sum_assignment`) of detections to
 tracks, gated by colour, shape and distance to a constant-velocity prediction. The world has a
 fixed set of objects, so a track never dies: one hidden under the hand is predicted to move
-with the hand (the only occluder), and a detection nobody claims is first given to an unclaimed
-track of its colour and shape (re-identification) before it may start a new track.
+with the hand (the only occluder) and, with `coast_frames`, is reported there as clipped; a
+detection nobody claims is first given to an unclaimed track of its colour and shape
+(re-identification) before it may start a new track.
 
 At the end, tracks that never moved and were seen only now and then are dropped: static
-shapes that flicker in and out of detection (distractors), not objects.
+shapes that flicker in and out of detection (distractors), not objects; with
+`fragment_size_frac`, so are tracks that much smaller than the largest track (a generated
+scene's items differ in size by at most a factor of 2): specks and torn-off outline pieces.
 
 Objects clipped by the hand are measured by fitting the track's known size to the outline
 points that border the background (not the hand): a circle for balls, a square for blocks.
@@ -47,7 +50,9 @@ class TrackConfig:
     """Gates in pixels: `gate_px + gate_size_frac * size + gate_speed_frac * speed`, growing
     by `gate_growth_px` per missed frame (capped at `max_growth_frames`). A detection whose
     shape class differs from the track's costs `shape_penalty_px` more (shape is the least
-    reliable cue: a tilted block in flight can look round for a frame)."""
+    reliable cue: a tilted block in flight can look round for a frame). `coast_frames` and
+    `fragment_size_frac` are for pictures where items hide and fragments appear
+    (`LEARNED_TRACKING`)."""
 
     gate_px: float = 6.0
     gate_size_frac: float = 0.6
@@ -55,6 +60,8 @@ class TrackConfig:
     gate_growth_px: float = 3.0
     max_growth_frames: int = 10
     shape_penalty_px: float = 8.0
+    coast_frames: int = 0
+    fragment_size_frac: float = 0.0
 
     FIELDS: ClassVar[Rules] = {
         "gate_px": Rule(0.0, 1000.0, "px"),
@@ -63,6 +70,10 @@ class TrackConfig:
         "gate_growth_px": Rule(0.0, 1000.0, "px"),
         "max_growth_frames": Rule(0, 10_000),
         "shape_penalty_px": Rule(0.0, 1000.0, "px"),
+        "coast_frames": Rule(0, 10_000, doc="frames an item hidden in the hand is reported "
+                             "where the hand takes it (0: left unseen)"),
+        "fragment_size_frac": Rule(0.0, 1.0, doc="tracks under this fraction of the largest "
+                                   "track's size are dropped (0: none)"),
     }
 
     def validate(self) -> TrackConfig:
@@ -336,6 +347,10 @@ class Tracker:
                             < tr.size + 20.0)
                     tr.carry_offset = ((tr.x - prev_agent[0], tr.y - prev_agent[1]) if near
                                        else None)
+                if (tr.carry_offset is not None and agent is not None
+                        and self.frame - tr.last_frame <= self.cfg.coast_frames):
+                    x, y = self._predict(tr, agent)
+                    tr.rows[self.frame] = (x, y, math.nan, True)
                 continue
             if d.partial:
                 d = refine_partial(d, tr.shape, tr.size, tr.angle)
@@ -365,7 +380,9 @@ class Tracker:
                 and len(tr.rows) < PHANTOM_SEEN_FRAC * span)
 
     def finish(self) -> Tracks:
-        kept = [tr for tr in self.tracks if not self._phantom(tr)]
+        largest = max((tr.size for tr in self.tracks), default=0.0)
+        kept = [tr for tr in self.tracks if not self._phantom(tr)
+                and not 0 < tr.size < self.cfg.fragment_size_frac * largest]
         t_n, k_n = self.frame, len(kept)
         xy = np.full((t_n, k_n, 2), np.nan)
         angle = np.full((t_n, k_n), np.nan)
@@ -396,6 +413,10 @@ class Tracker:
             camera=self.camera,
             bins=self.bins,
         )
+
+
+# The learned segmenter's pictures: items vanish in the hand and specks become tracks.
+LEARNED_TRACKING = TrackConfig(coast_frames=90, fragment_size_frac=0.35)
 
 
 def _fragment_of(d: Detection, claimed: list[tuple[int, Detection]], tracks: list[_Track]
@@ -450,3 +471,14 @@ def track(source: np.ndarray | Sequence[FrameDetections] | Iterable[FrameDetecti
     if tracker.frame == 0:
         raise ImitateError("no frames to track; the input holds no frames")
     return tracker.finish()
+
+
+def keep_tracks(tracks: Tracks, keep: Sequence[bool]) -> Tracks:
+    """The tracks where `keep` is True, renumbered from 0."""
+    idx = [k for k, ok in enumerate(keep) if ok]
+    return replace(
+        tracks, track_ids=tuple(range(len(idx))),
+        colour=tuple(tracks.colour[k] for k in idx), shape=tuple(tracks.shape[k] for k in idx),
+        size_px=tracks.size_px[idx], xy_px=tracks.xy_px[:, idx], angle_rad=tracks.angle_rad[:, idx],
+        visible=tracks.visible[:, idx], partial=tracks.partial[:, idx],
+        in_bin=tracks.in_bin[:, idx])
