@@ -20,6 +20,9 @@ def learn_report(outcome: LearnOutcome, task: str, seed: int, wall_s: float) -> 
         "internal_states": [m.n_states for m in models],
         "actions": len(models[0].action_names),
         "observed_states": [layout.observed.n_slices for layout in outcome.layouts],
+        "repeats": len(outcome.layouts[0].dtw_costs),
+        "dtw_costs": [[None if c is None else round(c, 6) for c in layout.dtw_costs]
+                      for layout in outcome.layouts],
         "iterations": [
             {
                 "iteration": r.iteration,

@@ -6,9 +6,10 @@ modules it calls.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 import torch
@@ -18,17 +19,84 @@ from correspond.execute import execute_policy
 from correspond.internal_model import InternalModel, cached_internal_model
 from correspond.learn import Demonstration, IterationRecord, Learner, learn
 from correspond.search import astar, layer_min_heuristic
-from observe.model import DemonstrationModel
+from observe.model import DemonstrationModel, synchronise
 from observe.pipeline import observe_frames
-from world.demonstrator import run_demonstration
+from world.demonstrator import repeated_demonstrations
 from world.episode import Episode
 from world.errors import ImitateError
+from world.fields import Rule, Rules, check_fields
 from world.generate import STANDARD_LAYOUT, LayoutSettings, generate_scene
 from world.spec import SceneSpec
 from world.tasks import task_named
 
 TRANSFER_SEED_OFFSET = 100_000
 MAX_LAYOUT_TRIES = 10
+MAX_REPEATS = 10
+
+
+@dataclass(frozen=True)
+class DemoConfig:
+    """How each layout is demonstrated and seen: `repeats` demonstrations by the hand (the
+    first with the layout's seed, the others with their own, in the same item order), each
+    perceived from its frames and synchronised by DTW into one model
+    (`observe.model.synchronise`); camera noise on their frames (the robot's own model and
+    execution are not seen through the camera)."""
+
+    repeats: int = 1
+    noise_sigma: float = 0.0
+    impulse_fraction: float = 0.0
+
+    FIELDS: ClassVar[Rules] = {
+        "repeats": Rule(1, MAX_REPEATS, doc="demonstrations of each layout, synchronised"),
+        "noise_sigma": Rule(0.0, 64.0, "grey levels", doc="camera Gaussian noise sigma"),
+        "impulse_fraction": Rule(0.0, 0.1, doc="camera impulse noise fraction"),
+    }
+
+    def validate(self) -> DemoConfig:
+        check_fields(self)
+        return self
+
+
+DEFAULT_DEMO = DemoConfig()
+
+
+def seen_spec(spec: SceneSpec, demo: DemoConfig) -> SceneSpec:
+    """The layout as the camera shows its demonstrations: with `demo`'s camera noise."""
+    demo.validate()
+    if demo.noise_sigma or demo.impulse_fraction:
+        return spec.with_camera(noise_sigma=demo.noise_sigma,
+                                impulse_fraction=demo.impulse_fraction)
+    return spec
+
+
+def merge_repeats(models: Sequence[DemonstrationModel]
+                  ) -> tuple[DemonstrationModel, tuple[float | None, ...]]:
+    """Perceived repeats of one layout -> one model (`observe.model.synchronise`) and each
+    repeat's DTW cost against the reference repeat. Only repeats that show the items most
+    repeats show (by colour and shape) are synchronised: where noise made perception lose or
+    add an item in one, its cost is None."""
+    if len(models) == 1:
+        return models[0], (0.0,)
+    looks = [tuple(sorted(n.rsplit("_", 1)[0] for n in m.object_names)) for m in models]
+    common = max(looks, key=looks.count)  # the first of the most common, on a tie
+    kept = [r for r, look in enumerate(looks) if look == common]
+    costs: list[float | None] = [None] * len(models)
+    if len(kept) == 1:
+        costs[kept[0]] = 0.0
+        return models[kept[0]], tuple(costs)
+    synced = synchronise([models[r] for r in kept])
+    for r, c in zip(kept, synced.reference_costs, strict=True):
+        costs[r] = c
+    return synced.model, tuple(costs)
+
+
+def observe_layout(spec: SceneSpec, seed: int, demo: DemoConfig = DEFAULT_DEMO
+                   ) -> tuple[DemonstrationModel, tuple[float | None, ...]]:
+    """`demo.repeats` demonstrations of the layout, each perceived from its frames (and its
+    frames dropped before the next), merged (`merge_repeats`)."""
+    models = [observe_frames(e.frames, e.camera, e.frame_period_s).model
+              for e in repeated_demonstrations(seen_spec(spec, demo), seed, demo.repeats)]
+    return merge_repeats(models)
 
 
 @dataclass(frozen=True)
@@ -41,6 +109,7 @@ class Layout:
     demonstration: Episode | None  # kept only where it is logged: its frames are large
     observed: DemonstrationModel
     model: InternalModel
+    dtw_costs: tuple[float | None, ...] = (0.0,)  # per repeat, against the reference repeat
 
     def as_demonstration(self) -> Demonstration:
         return Demonstration.build(self.spec, self.model, self.observed)
@@ -94,10 +163,12 @@ def solvable_layouts(
     cache_dir: Path,
     progress: Callable[[int], None] | None = None,
     settings: LayoutSettings = STANDARD_LAYOUT,
+    demo: DemoConfig = DEFAULT_DEMO,
 ) -> tuple[list[Layout], list[int]]:
     """`count` layouts from consecutive seeds, skipping those the pusher cannot solve at all
-    (its own explored model holds no goal state: e.g. an item walled in on the wrong side).
-    Each demonstration's frames are dropped once perceived."""
+    (its own explored model holds no goal state: e.g. an item walled in on the wrong side),
+    each demonstrated and seen as `demo` says. Each demonstration's frames are dropped once
+    perceived."""
     layouts, skipped = [], []
     seed = first_seed
     while len(layouts) < count:
@@ -109,9 +180,8 @@ def solvable_layouts(
         spec = generate_scene(task, seed, n_objects, for_pusher=True, settings=settings)
         model = explored_model(spec, seed, config, cache_dir)
         if pusher_can_solve(spec, model):
-            episode = run_demonstration(spec, seed)
-            observed = observe_frames(episode.frames, episode.camera, episode.frame_period_s).model
-            layouts.append(Layout(seed, spec, None, observed, model))
+            observed, costs = observe_layout(spec, seed, demo)
+            layouts.append(Layout(seed, spec, None, observed, model, costs))
             if progress is not None:
                 progress(len(layouts))
         else:
@@ -146,12 +216,14 @@ def learn_task(
     on_layout: Callable[[int], None] | None = None,
     on_iteration: Callable[[IterationRecord], None] | None = None,
     settings: LayoutSettings = STANDARD_LAYOUT,
+    demo: DemoConfig = DEFAULT_DEMO,
 ) -> LearnOutcome:
-    """Layouts from consecutive seeds from `seed`, D learned on all of them together (its
-    exploration noise from `rng`, its initial weights from `torch_generator`), each executed;
-    then D on `n_transfer` unseen layouts, without training."""
+    """Layouts from consecutive seeds from `seed` (each demonstrated as `demo` says), D learned
+    on all of them together (its exploration noise from `rng`, its initial weights from
+    `torch_generator`), each executed; then D on `n_transfer` unseen layouts, without
+    training."""
     layouts, skipped = solvable_layouts(task, seed, n_demos, n_objects, model_config, cache_dir,
-                                        on_layout, settings)
+                                        on_layout, settings, demo)
     demos = [layout.as_demonstration() for layout in layouts]
     learner, history = learn(demos, learn_config, rng, torch_generator, on_iteration)
     final = tuple(run_policy(learner, layout) for layout in layouts)
@@ -159,7 +231,7 @@ def learn_task(
     if n_transfer:
         unseen, more_skipped = solvable_layouts(
             task, seed + TRANSFER_SEED_OFFSET, n_transfer, n_objects, model_config, cache_dir,
-            settings=settings,
+            settings=settings, demo=demo,
         )
         skipped += more_skipped
         transfer = tuple(run_policy(learner, layout, keep_episode=False) for layout in unseen)

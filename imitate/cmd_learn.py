@@ -31,6 +31,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int_in(0), required=True, metavar="N")
     p.add_argument("--demos", type=int_in(1, 50), default=1, metavar="K",
                    help="demonstrations (one layout each) learned from together (default 1)")
+    p.add_argument("--repeats", type=config_option("correspond.run.DemoConfig", "repeats"),
+                   default=1, metavar="R",
+                   help="demonstrations of each layout by the hand (own speeds, paths, timing; "
+                   "the same item order), synchronised by DTW into one model (default 1)")
     p.add_argument("--objects", type=int_in(1, MAX_ITEMS), default=None, metavar="N",
                    help="items per layout (default 2)")
     p.add_argument("--preset", choices=sorted(PRESETS), default=None,
@@ -60,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
 
     from correspond.log import learn_blueprint, learn_recording_id, log_outcome
     from correspond.report import learn_report
-    from correspond.run import learn_task
+    from correspond.run import DemoConfig, learn_task
 
     if same_path(args.report, args.out):
         raise ImitateError("--report and --out name the same file; give two paths")
@@ -83,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
             args.task, args.seed, args.demos, n_objects, learn_config, model_config, cache,
             np.random.default_rng(args.seed), torch.Generator().manual_seed(args.seed),
             n_transfer=args.transfer, settings=settings,
+            demo=DemoConfig(repeats=args.repeats).validate(),
             on_layout=lambda n: bar.update(layouts, completed=n),
             on_iteration=lambda r: bar.update(
                 iterations, completed=r.iteration + 1,

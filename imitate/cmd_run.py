@@ -39,6 +39,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--objects", type=config_option("imitate.story.StoryConfig", "n_objects"),
                    default=2, metavar="N",
                    help="items in the layout (default 2)")
+    p.add_argument("--repeats", type=config_option("imitate.story.StoryConfig", "repeats"),
+                   default=1, metavar="R",
+                   help="demonstrations of the layout by the hand (own speeds, paths, timing; the "
+                   "same item order), synchronised by DTW into one model (default 1)")
     p.add_argument("--visuals", choices=VISUALS, default="clean",
                    help="visual difficulty of the demonstration's frames (default clean)")
     p.add_argument("--perception", choices=PERCEPTION, default="auto",
@@ -101,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
         perception=args.perception,
         learn=LearnConfig(iterations=args.iterations, stop_after_solved=3),
         model=InternalModelConfig(n_locations=args.locations),
-        sarsa=SarsaConfig(episodes=args.episodes),
+        sarsa=SarsaConfig(episodes=args.episodes), repeats=args.repeats,
     ).validate()
     check_writable(args.out, args.report)
     start = time.perf_counter()

@@ -12,6 +12,7 @@ import json
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+from itertools import islice
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -37,14 +38,22 @@ from correspond.log import (
     log_iteration,
     log_reward_series,
 )
-from correspond.run import Execution, Layout, explored_model, pusher_can_solve, run_policy
+from correspond.run import (
+    MAX_REPEATS,
+    Execution,
+    Layout,
+    explored_model,
+    merge_repeats,
+    pusher_can_solve,
+    run_policy,
+)
 from observe.io import recorded_truth
 from observe.log import log_observation, scores_dict
 from observe.pipeline import Observation, Scores, observe_frames, score, truth_alignment
 from observe.records import PERCEPTION
 from observe.stage_log import BEHAVIOURS_PATH as OBSERVED_BEHAVIOURS_PATH
 from observe.stage_log import FLUENTS_PATH, MODEL_PATH
-from world.demonstrator import run_demonstration
+from world.demonstrator import repeated_demonstrations, run_demonstration
 from world.errors import ImitateError
 from world.fields import Rule, Rules, check_fields
 from world.files import AtomicFiles
@@ -71,6 +80,7 @@ class StoryConfig:
                                                                    stop_after_solved=3))
     model: InternalModelConfig = field(default_factory=InternalModelConfig)
     sarsa: SarsaConfig = field(default_factory=lambda: SarsaConfig(episodes=2000))
+    repeats: int = 1  # demonstrations of the layout, synchronised (correspond.run.DemoConfig)
 
     FIELDS: ClassVar[Rules] = {
         "task": Rule(choices=TASKS),
@@ -81,6 +91,7 @@ class StoryConfig:
         "learn": Rule(),
         "model": Rule(),
         "sarsa": Rule(),
+        "repeats": Rule(1, MAX_REPEATS),
     }
 
     def validate(self) -> StoryConfig:
@@ -157,10 +168,15 @@ def run_story(config: StoryConfig, cache_dir: Path, rng: np.random.Generator,
                          config.perception)
     truth = recorded_truth(episode)
     scores = score(obs, truth.xy_px, truth.labels)
+    repeats = [obs.model] + [
+        observe_frames(e.frames, e.camera, e.frame_period_s, config.perception).model
+        for e in islice(repeated_demonstrations(spec, config.seed, config.repeats, episode), 1,
+                        None)]
+    observed, dtw_costs = merge_repeats(repeats)
     lap("observe")
     say("model")
     model = explored_model(spec, config.seed, config.model, cache_dir, p.on_explore)
-    layout = Layout(config.seed, spec, episode, obs.model, model)
+    layout = Layout(config.seed, spec, episode, observed, model, dtw_costs)
     if not pusher_can_solve(spec, model):
         raise UnsolvableLayout(
             f"seed {config.seed}: the pusher's own model of this {config.task} layout holds no "
@@ -199,6 +215,8 @@ def story_report(story: Story, record_s: float, out: Path, wall_s: float) -> dic
         "observe": {"tracks": len(story.observation.tracks.track_ids),
                     "demonstration_states": layout.observed.n_slices,
                     "scores": scores_dict(story.scores)},
+        "repeats": story.config.repeats,
+        "dtw_costs": [None if c is None else round(c, 6) for c in layout.dtw_costs],
         "internal_states": layout.model.n_states,
         "iterations": len(history),
         "rewards": [round(r.current_reward, 6) for r in history],
@@ -221,9 +239,10 @@ def story_report(story: Story, record_s: float, out: Path, wall_s: float) -> dic
 
 def story_config_dict(story: Story) -> dict:
     c = story.config
+    extra = {} if c.repeats == 1 else {"repeats": c.repeats}
     return {"task": c.task, "seed": c.seed, "objects": c.n_objects, "learn": asdict(c.learn),
             "model": asdict(c.model), "sarsa": asdict(c.sarsa),
-            "scene": story.layout.spec.to_dict()}
+            "scene": story.layout.spec.to_dict(), **extra}
 
 
 def log_story(rec: rr.RecordingStream, story: Story) -> None:

@@ -8,10 +8,12 @@ transition at time 6.7 so it is treated as the same state at time 5.2").
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment
 
 from observe.dtw import dtw
 from observe.segment import STATE_FEATURES, Segments
@@ -162,51 +164,140 @@ def behaviour_names(model: DemonstrationModel) -> list[list[str]]:
     return [[Behaviour(int(b)).name if b >= 0 else "" for b in row] for row in model.behaviour]
 
 
-def align_demonstrations(
-    models: Sequence[DemonstrationModel], band: int | None = None
-) -> tuple[DemonstrationModel, np.ndarray]:
-    """Several demonstrations of one scene -> one model: the medoid under DTW cost (the
-    demonstration closest to all others), its slice features replaced by the mean of every
-    demonstration's slices that DTW maps onto them. Objects pair up by name order (the same
-    scene gives the same colours and shapes). Returns the model and the (M, M) cost matrix."""
-    if not models:
-        raise ImitateError("align_demonstrations needs at least one demonstration model")
-    k_ref = len(models[0].object_names)
-    for m in models:
-        if len(m.object_names) != k_ref:
+BIN_FEATURE = STATE_FEATURES.index("bin")
+TIME_FEATURE = STATE_FEATURES.index("time_s")
+
+
+@dataclass(frozen=True)
+class Synchronised:
+    """Repeated demonstrations of one layout merged into one model (`synchronise`).
+    `reference` is the medoid repeat, whose slices the model keeps; `costs` (R, R) the pairwise
+    DTW costs of the repeats' state sequences; `paths[r]` repeat r's DTW path against the
+    reference, (L, 2) pairs (reference slice, repeat r's slice); `pairing[r]` (K,) the index of
+    repeat r's object paired with each of the model's objects (which are in the first repeat's
+    order)."""
+
+    model: DemonstrationModel
+    reference: int
+    costs: np.ndarray
+    paths: tuple[np.ndarray, ...]
+    pairing: tuple[np.ndarray, ...]
+
+    @property
+    def reference_costs(self) -> tuple[float, ...]:
+        """Each repeat's DTW cost against the reference (0 for the reference itself)."""
+        return tuple(float(c) for c in self.costs[self.reference])
+
+
+def _look(name: str) -> tuple[str, str]:
+    """'red_ball_3' -> ('red', 'ball')."""
+    parts = name.rsplit("_", 2)
+    if len(parts) != 3:
+        raise ImitateError(f"object name {name!r} is not colour_shape_id")
+    return parts[0], parts[1]
+
+
+def pair_objects(reference: DemonstrationModel, other: DemonstrationModel) -> np.ndarray:
+    """(K,) for each object of `reference`, the index of the object of `other` that is the same
+    item: the same colour and shape (both sides see them), ties between look-alikes broken by
+    the closest first-slice position (Hungarian assignment)."""
+    if len(other.object_names) != len(reference.object_names):
+        raise ImitateError(
+            f"a repeat shows {len(other.object_names)} objects and the reference "
+            f"{len(reference.object_names)}; perception lost or added an item, so repeated "
+            "demonstrations of one layout cannot be synchronised (try less camera noise)"
+        )
+    ref_looks = [_look(n) for n in reference.object_names]
+    other_looks = [_look(n) for n in other.object_names]
+    pairing = np.full(len(ref_looks), -1, dtype=np.int64)
+    for look in set(ref_looks):
+        mine = [k for k, x in enumerate(ref_looks) if x == look]
+        theirs = [k for k, x in enumerate(other_looks) if x == look]
+        if len(theirs) != len(mine):
             raise ImitateError(
-                f"demonstrations differ in object count ({len(m.object_names)} vs {k_ref}); "
-                "align demonstrations of one scene"
+                f"the reference shows {len(mine)} {' '.join(look)}(s) and a repeat "
+                f"{len(theirs)}; repeated demonstrations of one layout must show the same items"
             )
-    seqs = [m.slice_vectors() for m in models]
-    m_n = len(models)
-    cost = np.zeros((m_n, m_n))
-    for i in range(m_n):
-        for j in range(i + 1, m_n):
-            cost[i, j] = cost[j, i] = dtw(seqs[i], seqs[j], band=band).cost
-    ref = int(np.argmin(cost.sum(axis=1)))
-    base = models[ref]
-    total = base.features.copy()
-    count = np.ones(base.n_slices)
-    for j in range(m_n):
-        if j == ref:
-            continue
-        path = dtw(seqs[ref], seqs[j], band=band).path
-        for a, b in path:
-            total[a] += models[j].features[b]
-            count[a] += 1
-    mean = total / count[:, None, None]
-    aligned = DemonstrationModel(
-        object_names=base.object_names,
-        slice_times_s=base.slice_times_s,
-        slice_frames=base.slice_frames,
-        state_index=base.state_index,
-        state_names=base.state_names,
-        features=mean,
-        behaviour=base.behaviour,
-        agent_xy_m=base.agent_xy_m,
+        a = reference.features[0][mine, :2]
+        b = other.features[0][theirs, :2]
+        cost = np.nan_to_num(np.linalg.norm(a[:, None] - b[None, :], axis=2), nan=1e3)
+        rows, cols = linear_sum_assignment(cost)
+        pairing[np.array(mine)[rows]] = np.array(theirs)[cols]
+    return pairing
+
+
+def _reordered(model: DemonstrationModel, pairing: np.ndarray) -> DemonstrationModel:
+    """The model with its objects in the order `pairing` gives."""
+    return replace(
+        model,
+        object_names=tuple(model.object_names[k] for k in pairing),
+        state_index=model.state_index[:, pairing],
+        state_names=tuple(tuple(row[k] for k in pairing) for row in model.state_names),
+        features=model.features[:, pairing],
+        behaviour=model.behaviour[:, pairing],
     )
-    return aligned, cost
+
+
+def _majority(votes: np.ndarray, reference_vote: np.ndarray) -> np.ndarray:
+    """Per column of (R, ...) integer votes, the most common value; a tie goes to the
+    reference's vote if it is among the most common, else to the smallest of them."""
+    values = np.unique(votes)
+    counts = np.stack([(votes == v).sum(axis=0) for v in values])  # (V, ...)
+    top = counts.max(axis=0)
+    winner = values[np.argmax(counts == top, axis=0)]
+    ref_count = (votes == reference_vote[None]).sum(axis=0)
+    return np.where(ref_count == top, reference_vote, winner)
+
+
+def synchronise(models: Sequence[DemonstrationModel], band: int | None = None) -> Synchronised:
+    """Repeated demonstrations of one layout (same items, own speeds, paths and timing) ->
+    one demonstration model, by DTW over their state sequences (`slice_vectors`).
+
+    Objects are paired by look (`pair_objects`). The reference is the medoid: the repeat whose
+    summed DTW cost to all others is least. Every repeat is aligned to it; each reference
+    slice a then gets one vote per repeat, from the repeat's slices its path maps onto a: the
+    median of their continuous features (positions, angle, rates) and agent position, and
+    the bin and behaviour of the middle one of them. The merged slice takes the median of the
+    votes' continuous values and the majority of their bins and behaviours (a tie keeps the
+    reference's); slice times, state names and time features stay the reference's. So one
+    repeat whose perception misread a slice is outvoted by the others, and a repeat that was
+    merely slower maps several slices onto one and changes nothing."""
+    if not models:
+        raise ImitateError("synchronise needs at least one demonstration model")
+    first = models[0]
+    pairings = [pair_objects(first, m) for m in models]
+    ordered = [_reordered(m, p) for m, p in zip(models, pairings, strict=True)]
+    seqs = [m.slice_vectors() for m in ordered]
+    r_n = len(models)
+    costs = np.zeros((r_n, r_n))
+    for i in range(r_n):
+        for j in range(i + 1, r_n):
+            costs[i, j] = costs[j, i] = dtw(seqs[i], seqs[j], band=band).cost
+    ref = int(np.argmin(costs.sum(axis=1)))
+    base = ordered[ref]
+    paths = tuple(dtw(seqs[ref], seqs[j], band=band).path for j in range(r_n))
+    s_n, k_n, f_n = base.features.shape
+    cont = np.empty((r_n, s_n, k_n, f_n))
+    agent = np.empty((r_n, s_n, 2))
+    bins = np.empty((r_n, s_n, k_n), dtype=np.int64)
+    behaviour = np.empty((r_n, s_n, k_n), dtype=np.int64)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN features stay NaN
+        for j, (m, path) in enumerate(zip(ordered, paths, strict=True)):
+            for a in range(s_n):
+                mapped = path[path[:, 0] == a, 1]
+                cont[j, a] = np.nanmedian(m.features[mapped], axis=0)
+                agent[j, a] = np.nanmedian(m.agent_xy_m[mapped], axis=0)
+                mid = mapped[len(mapped) // 2]
+                bins[j, a] = np.nan_to_num(m.features[mid, :, BIN_FEATURE], nan=-1.0)
+                behaviour[j, a] = m.behaviour[mid]
+        features = np.nanmedian(cont, axis=0)
+        agent_xy = np.nanmedian(agent, axis=0)
+    features[:, :, BIN_FEATURE] = _majority(bins, bins[ref])
+    features[:, :, TIME_FEATURE] = base.features[:, :, TIME_FEATURE]
+    merged = replace(base, features=features, agent_xy_m=agent_xy,
+                     behaviour=_majority(behaviour, behaviour[ref]).astype(np.int8))
+    return Synchronised(merged, ref, costs, paths, tuple(pairings))
 
 
 def score_against(model: DemonstrationModel, other: DemonstrationModel,

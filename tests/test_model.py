@@ -120,8 +120,8 @@ def test_stages_are_logged_at_the_design_paths(tmp_path):
     )
 
 
-def test_align_picks_the_medoid_and_scores_executions():
-    from observe.model import align_demonstrations, score_against
+def test_synchronise_picks_the_medoid_and_scores_executions():
+    from observe.model import score_against, synchronise
 
     r, c, i = Behaviour.resting, Behaviour.carried, Behaviour.in_bin
 
@@ -132,7 +132,9 @@ def test_align_picks_the_medoid_and_scores_executions():
         return demonstration_model(Segments(**{**seg.__dict__, "states": states}))
 
     models = [model(0, 1.0), model(1, 1.02), model(2, 1.5)]
-    aligned, cost = align_demonstrations(models, band=3)
+    synced = synchronise(models, band=3)
+    cost, aligned = synced.costs, synced.model
     assert cost.shape == (3, 3) and np.allclose(cost, cost.T) and (np.diag(cost) == 0).all()
+    assert synced.reference == 1
     assert aligned.slice_frames.tolist() == models[1].slice_frames.tolist()  # the medoid
     assert score_against(aligned, models[0]) < score_against(aligned, models[2])

@@ -14,7 +14,7 @@ entry in `TASK_LIST` (and its tests).
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -82,8 +82,13 @@ class Task(ABC):
         """Per item on the floor at `x_m`, the nearest x where its goal is."""
 
     @abstractmethod
-    def script(self, physics: Physics, rng: np.random.Generator) -> Iterator[None]:
-        """The hand performs the task (a script for `world.episode.run_episode`)."""
+    def script(self, physics: Physics, rng: np.random.Generator,
+               order: Sequence[int] | None = None,
+               bins: Sequence[int] | None = None) -> Iterator[None]:
+        """The hand performs the task (a script for `world.episode.run_episode`), taking the
+        items in `order` (spec indices) or, if None, in an order drawn from `rng`; `bins`
+        (per item, a bin index or -1) fixes the bin each item goes into where the task lets
+        the hand choose one (else it is drawn)."""
 
     @abstractmethod
     def for_pusher(self, spec: SceneSpec) -> SceneSpec | None:
@@ -183,15 +188,19 @@ class BinTask(Task):
             out[..., i] = goal_x[nearest]
         return out
 
-    def script(self, physics: Physics, rng: np.random.Generator) -> Iterator[None]:
-        """The items in a seeded random order: pick each up, carry it over one of its goal
-        bins and drop it in, or throw it in."""
+    def script(self, physics: Physics, rng: np.random.Generator,
+               order: Sequence[int] | None = None,
+               bins: Sequence[int] | None = None) -> Iterator[None]:
+        """The items in `order` (default: a seeded random order): pick each up, carry it over
+        one of its goal bins (`bins[i]` if that is one, else drawn) and drop it in, or throw it
+        in."""
         spec = physics.spec
         goals = self.goal_bins(spec)
         cruise_y, speed = cruise(spec, rng)
-        for i in rng.permutation(len(spec.objects)):
+        for i in rng.permutation(len(spec.objects)) if order is None else order:
             x = yield from pick_up(physics, int(i), cruise_y, speed, rng)
-            target = spec.bins[int(rng.choice(goals[i]))]
+            chosen = bins[i] if bins is not None and bins[i] in goals[i] else None
+            target = spec.bins[int(rng.choice(goals[i])) if chosen is None else chosen]
             if self.throws:
                 yield from throw_into(physics, target.x_m, x, rng)
             else:
@@ -272,12 +281,14 @@ class ClearLeft(Task):
     def goal_x_m(self, spec: SceneSpec, x_m: np.ndarray) -> np.ndarray:
         return np.maximum(np.asarray(x_m, dtype=np.float64), self.middle_x_m(spec))
 
-    def script(self, physics: Physics, rng: np.random.Generator) -> Iterator[None]:
-        """The items in a seeded random order; each one not yet at its goal is picked up and
-        carried across."""
+    def script(self, physics: Physics, rng: np.random.Generator,
+               order: Sequence[int] | None = None,
+               bins: Sequence[int] | None = None) -> Iterator[None]:
+        """The items in `order` (default: a seeded random order); each one not yet at its goal
+        is picked up and carried across (to a free spot: `bins` does not apply)."""
         spec = physics.spec
         cruise_y, speed = cruise(spec, rng)
-        for i in rng.permutation(len(spec.objects)):
+        for i in rng.permutation(len(spec.objects)) if order is None else order:
             xy = physics.xy_m
             if self.done(spec, xy[:, 0], physics.bin_index(xy))[i]:
                 continue
