@@ -44,7 +44,8 @@ def single(task: str, n_objects: int, n_seeds: int, update: str, iterations: int
         print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
     solved = sum(r["first_zero_iteration"] is not None for r in rows)
     return {"task": task, "objects": n_objects, "update": update, "layouts": rows,
-            "skipped_unsolvable_seeds": skipped, "reached_zero": f"{solved}/{len(rows)}"}
+            "skipped_unsolvable_seeds": [u.seed for u in skipped],
+            "reached_zero": f"{solved}/{len(rows)}"}
 
 
 def batch(n_demos: int, n_transfer: int, update: str, iterations: int,

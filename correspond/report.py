@@ -17,6 +17,7 @@ def learn_report(outcome: LearnOutcome, task: str, seed: int, wall_s: float) -> 
         "update": outcome.learner.config.update,
         "demos": [layout.seed for layout in outcome.layouts],
         "skipped_unsolvable_seeds": list(outcome.skipped_seeds),
+        "skipped_unsolvable": [{"seed": u.seed, "why": u.why} for u in outcome.skipped],
         "internal_states": [m.n_states for m in models],
         "actions": len(models[0].action_names),
         "observed_states": [layout.observed.n_slices for layout in outcome.layouts],

@@ -128,13 +128,25 @@ class Execution:
 
 
 @dataclass(frozen=True)
+class Unsolvable:
+    """A layout the pusher's body cannot solve, and why (`unsolvable_reason`)."""
+
+    seed: int
+    why: str
+
+
+@dataclass(frozen=True)
 class LearnOutcome:
     layouts: tuple[Layout, ...]
-    skipped_seeds: tuple[int, ...]
+    skipped: tuple[Unsolvable, ...]
     history: tuple[IterationRecord, ...]
     final: tuple[Execution, ...]
     transfer: tuple[Execution, ...]
     learner: Learner
+
+    @property
+    def skipped_seeds(self) -> tuple[int, ...]:
+        return tuple(u.seed for u in self.skipped)
 
 
 def pusher_can_solve(spec: SceneSpec, model: InternalModel) -> bool:
@@ -143,6 +155,17 @@ def pusher_can_solve(spec: SceneSpec, model: InternalModel) -> bool:
     places = model.states[:, 1:].astype(np.int64)
     bins = np.where(places >= model.n_locations, places - model.n_locations, -1)
     return bool(task_named(spec.task).success(spec, model.place_x_m(places), bins).any())
+
+
+def unsolvable_reason(spec: SceneSpec, model: InternalModel) -> str | None:
+    """None if some state of the pusher's own model has every item at its goal; else why not,
+    in one line: the task's reason (`Task.pusher_blocker`, e.g. an item whose goal bin lies
+    behind another bin), or what the model shows."""
+    if pusher_can_solve(spec, model):
+        return None
+    return task_named(spec.task).pusher_blocker(spec) or (
+        f"the pusher's own model of it ({model.n_states} states explored) holds no state with "
+        "every item at its goal")
 
 
 def explored_model(spec: SceneSpec, seed: int, config: InternalModelConfig, cache_dir: Path,
@@ -164,11 +187,11 @@ def solvable_layouts(
     progress: Callable[[int], None] | None = None,
     settings: LayoutSettings = STANDARD_LAYOUT,
     demo: DemoConfig = DEFAULT_DEMO,
-) -> tuple[list[Layout], list[int]]:
+) -> tuple[list[Layout], list[Unsolvable]]:
     """`count` layouts from consecutive seeds, skipping those the pusher cannot solve at all
-    (its own explored model holds no goal state: e.g. an item walled in on the wrong side),
-    each demonstrated and seen as `demo` says. Each demonstration's frames are dropped once
-    perceived."""
+    (its own explored model holds no goal state: e.g. an item walled in on the wrong side;
+    each skipped one with why), each demonstrated and seen as `demo` says. Each
+    demonstration's frames are dropped once perceived."""
     layouts, skipped = [], []
     seed = first_seed
     while len(layouts) < count:
@@ -179,13 +202,14 @@ def solvable_layouts(
             )
         spec = generate_scene(task, seed, n_objects, for_pusher=True, settings=settings)
         model = explored_model(spec, seed, config, cache_dir)
-        if pusher_can_solve(spec, model):
+        why = unsolvable_reason(spec, model)
+        if why is None:
             observed, costs = observe_layout(spec, seed, demo)
             layouts.append(Layout(seed, spec, None, observed, model, costs))
             if progress is not None:
                 progress(len(layouts))
         else:
-            skipped.append(seed)
+            skipped.append(Unsolvable(seed, why))
         seed += 1
     return layouts, skipped
 

@@ -44,8 +44,8 @@ from correspond.run import (
     Layout,
     explored_model,
     merge_repeats,
-    pusher_can_solve,
     run_policy,
+    unsolvable_reason,
 )
 from observe.io import recorded_truth
 from observe.log import log_observation, scores_dict
@@ -177,11 +177,10 @@ def run_story(config: StoryConfig, cache_dir: Path, rng: np.random.Generator,
     say("model")
     model = explored_model(spec, config.seed, config.model, cache_dir, p.on_explore)
     layout = Layout(config.seed, spec, episode, observed, model, dtw_costs)
-    if not pusher_can_solve(spec, model):
-        raise UnsolvableLayout(
-            f"seed {config.seed}: the pusher's own model of this {config.task} layout holds no "
-            "state with every item at its goal, so no policy can succeed; try another --seed"
-        )
+    why = unsolvable_reason(spec, model)
+    if why is not None:
+        raise UnsolvableLayout(f"seed {config.seed}: {why}, so no policy can succeed on this "
+                               f"{config.task} layout; try another --seed")
     lap("model")
     say("learn")
     learn_rng, behaviours_rng = rng.spawn(2)

@@ -249,11 +249,26 @@ def _majority(votes: np.ndarray, reference_vote: np.ndarray) -> np.ndarray:
     return np.where(ref_count == top, reference_vote, winner)
 
 
+def _filled(seq: np.ndarray) -> np.ndarray:
+    """(S, D) with each column's NaNs (a track not seen at a slice) replaced by the column's
+    nearest earlier value, else its nearest later one; a column with no value becomes 0."""
+    out = seq.copy()
+    for col in out.T:
+        valid = np.flatnonzero(np.isfinite(col))
+        if not len(valid):
+            col[:] = 0.0
+            continue
+        idx = np.searchsorted(valid, np.arange(len(col)), side="right") - 1
+        col[:] = col[valid[np.maximum(idx, 0)]]
+    return out
+
+
 def synchronise(models: Sequence[DemonstrationModel], band: int | None = None) -> Synchronised:
     """Repeated demonstrations of one layout (same items, own speeds, paths and timing) ->
     one demonstration model, by DTW over their state sequences (`slice_vectors`).
 
-    Objects are paired by look (`pair_objects`). The reference is the medoid: the repeat whose
+    Objects are paired by look (`pair_objects`); a position perception missed at a slice
+    takes the track's nearest earlier one for DTW (`_filled`). The reference is the medoid: the repeat whose
     summed DTW cost to all others is least. Every repeat is aligned to it; each reference
     slice a then gets one vote per repeat, from the repeat's slices its path maps onto a: the
     median of their continuous features (positions, angle, rates) and agent position, and
@@ -267,7 +282,7 @@ def synchronise(models: Sequence[DemonstrationModel], band: int | None = None) -
     first = models[0]
     pairings = [pair_objects(first, m) for m in models]
     ordered = [_reordered(m, p) for m, p in zip(models, pairings, strict=True)]
-    seqs = [m.slice_vectors() for m in ordered]
+    seqs = [_filled(m.slice_vectors()) for m in ordered]
     r_n = len(models)
     costs = np.zeros((r_n, r_n))
     for i in range(r_n):

@@ -134,3 +134,12 @@ def test_bad_repeats_are_refused_in_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--repeats" in err[0] and "[1, 10]" in err[0]
     assert not (tmp_path / "x.rrd").exists()
+
+
+def test_positions_missed_at_some_slices_still_synchronise(perceived):
+    gappy = perceived.features.copy()
+    gappy[1:3, 0, :2] = np.nan
+    missed = replace(perceived, features=gappy)
+    synced = synchronise([perceived, missed, slowed(perceived, 2)])
+    assert np.isfinite(synced.costs).all()
+    np.testing.assert_allclose(synced.model.features[:, :, :2], perceived.features[:, :, :2])

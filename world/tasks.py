@@ -5,17 +5,19 @@ which layouts are worth demonstrating), the hand its script, each item its goal,
 when an item is at its goal, the reward, the scene rules it adds to `SceneSpec.validate`, and
 the layouts the pusher's body can solve. Success and reward are judged from items' x and bin
 index alone, so the physics' ground truth and the pusher's internal states (a place is a floor
-location or a bin) are judged by the same functions. The reward is minus the summed horizontal
-distance of the items not at their goal to the nearest goal x, 0 when every item is there
-(thesis ch. 7). Nothing outside this module branches on a task's name: adding a task is one
-entry in `TASK_LIST` (and its tests).
+location or a bin) are judged by the same functions. The reward is minus the items' summed
+distance to their goal, 0 when every item is there: for the bin tasks the Euclidean distance
+from the item (resting on the floor, or at the bottom of a bin that is not its goal) to its
+nearest goal bin's opening, as the thesis's reward (ch. 7); for `clear-left` the horizontal
+distance to the middle. Nothing outside this module branches on a task's name: adding a task is
+one entry in `TASK_LIST` (and its tests).
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -75,7 +77,7 @@ class Task(ABC):
 
     @abstractmethod
     def distance_m(self, spec: SceneSpec, x_m: np.ndarray, bin_index: np.ndarray) -> np.ndarray:
-        """Per item, its horizontal distance to its goal; 0 where it is at its goal."""
+        """Per item, its distance to its goal; 0 where it is at its goal."""
 
     @abstractmethod
     def goal_x_m(self, spec: SceneSpec, x_m: np.ndarray) -> np.ndarray:
@@ -91,9 +93,14 @@ class Task(ABC):
         the hand choose one (else it is drawn)."""
 
     @abstractmethod
+    def pusher_blocker(self, spec: SceneSpec) -> str | None:
+        """Why the pusher's body cannot solve this layout, in one line (None if it may: the
+        pusher's own explored model has the last word)."""
+
     def for_pusher(self, spec: SceneSpec) -> SceneSpec | None:
-        """The layout as the pusher's body can solve it (possibly with goals changed), or None
-        if it cannot."""
+        """The layout if the pusher's body can solve it (`pusher_blocker`), else None; never
+        changed to make it so."""
+        return spec if self.pusher_blocker(spec) is None else None
 
     def success(self, spec: SceneSpec, x_m: np.ndarray, bin_index: np.ndarray) -> np.ndarray:
         """Every item at its goal."""
@@ -173,11 +180,22 @@ class BinTask(Task):
         return out
 
     def distance_m(self, spec: SceneSpec, x_m: np.ndarray, bin_index: np.ndarray) -> np.ndarray:
-        """From the item's own x (also in a bin that is not its goal) to its nearest goal bin's
-        centre."""
+        """Euclidean, from the item's centre to its nearest goal bin's opening (the bin's
+        centre at floor level). The item is at its own x, resting on the floor or, in a bin
+        that is not its goal, on that bin's bottom: its height comes from its place, so the
+        internal model's places and the physics are judged alike."""
         x_m = np.asarray(x_m, dtype=np.float64)
-        gap = np.abs(x_m - self.goal_x_m(spec, x_m))
-        return np.where(self.done(spec, x_m, bin_index), 0.0, gap)
+        bin_index = np.asarray(bin_index)
+        floor = spec.arena.floor_y_m
+        radius = np.array([o.radius_m for o in spec.objects])
+        bottom = np.array([floor - b.depth_m for b in spec.bins])
+        y = np.where(bin_index >= 0, bottom[np.maximum(bin_index, 0)], floor) + radius
+        out = np.empty_like(x_m)
+        for i, goals in enumerate(self.goal_bins(spec)):
+            goal_x = np.array([spec.bins[k].x_m for k in goals])
+            gap = np.hypot(x_m[..., i, None] - goal_x, (y[..., i] - floor)[..., None])
+            out[..., i] = gap.min(axis=-1)
+        return np.where(self.done(spec, x_m, bin_index), 0.0, out)
 
     def goal_x_m(self, spec: SceneSpec, x_m: np.ndarray) -> np.ndarray:
         x_m = np.asarray(x_m, dtype=np.float64)
@@ -208,22 +226,20 @@ class BinTask(Task):
             yield from step_back(physics, cruise_y, speed, rng)
         yield from home(physics, speed)
 
-    def for_pusher(self, spec: SceneSpec) -> SceneSpec | None:
-        """Each item's goal must be the first pit ahead of it (the cart pushes items away from
-        itself and they drop into the first pit they reach); with `by_colour` the item takes
-        that bin's colour instead, and the layout is None only where an item has no pit ahead."""
-        goals = self.goal_bins(spec)
-        objects = []
-        for o, g in zip(spec.objects, goals, strict=True):
+    def pusher_blocker(self, spec: SceneSpec) -> str | None:
+        """Each item's goal must be the first pit ahead of it: the cart cannot pass items, so
+        it pushes each away from itself, and an item drops into the first pit it reaches."""
+        for o, g in zip(spec.objects, self.goal_bins(spec), strict=True):
             k = first_pit_ahead(spec, o.x_m)
+            side = "left" if o.x_m < spec.pusher.x_m else "right"
             if k is None:
-                return None
-            if self.by_colour and o.target_bin is None:
-                o = replace(o, colour=spec.bins[k].colour)
-            elif k not in g:
-                return None
-            objects.append(o)
-        return replace(spec, objects=tuple(objects))
+                return (f"{o.name} has no bin on its {side} (the cart, at x={spec.pusher.x_m:g} "
+                        f"m, can only push it {side}, away from itself)")
+            if k not in g:
+                goal = " or ".join(spec.bins[j].name for j in g)
+                return (f"{o.name}'s goal {goal} lies behind {spec.bins[k].name}: pushed {side} "
+                        f"(away from the cart) it falls into {spec.bins[k].name} first")
+        return None
 
 
 @dataclass(frozen=True)
@@ -341,17 +357,19 @@ class ClearLeft(Task):
             )
         return min(right)
 
-    def for_pusher(self, spec: SceneSpec) -> SceneSpec | None:
+    def pusher_blocker(self, spec: SceneSpec) -> str | None:
         mid = self.middle_x_m(spec)
         for o in spec.objects:
             if o.x_m >= mid:
                 continue
             if o.x_m < spec.pusher.x_m:
-                return None
+                return (f"{o.name} is left of the middle and of the cart: the cart can only "
+                        "push it further left")
             k = first_pit_ahead(spec, o.x_m)
             if k is not None and spec.bins[k].x_m < mid:
-                return None
-        return spec
+                return (f"{o.name} falls into {spec.bins[k].name}, left of the middle, before "
+                        "it gets there")
+        return None
 
 
 TASK_LIST: tuple[Task, ...] = (
