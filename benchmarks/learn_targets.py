@@ -7,7 +7,8 @@
 `single`: one clean demonstration with 2 items per layout, for the first N layouts (from seed 0)
 the pusher can solve at all; reports the iteration at which exploitation first earns reward 0.
 `batch`: K demonstrations learned together (thesis Fig. 7.2), then transfer to unseen layouts.
-`sort`: like single, for `sort` with 3 items.
+`sort`: like single, for `sort` with 2 items (with 3, the pusher can solve almost none of
+the hand's sort layouts).
 """
 
 from __future__ import annotations
@@ -81,7 +82,7 @@ def main() -> None:
     if a.what == "single":
         out = single("clean", 2, a.seeds, a.update, a.iterations, rng, torch_generator)
     elif a.what == "sort":
-        out = single("sort", 3, a.seeds, a.update, a.iterations, rng, torch_generator)
+        out = single("sort", 2, a.seeds, a.update, a.iterations, rng, torch_generator)
     else:
         out = batch(a.demos, a.transfer, a.update, a.iterations, rng, torch_generator)
     print(json.dumps(out, indent=2))

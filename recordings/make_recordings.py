@@ -45,7 +45,7 @@ class Scene:
 
 SCENES = (
     Scene("clean_seed0", "clean", 0, 2),
-    Scene("sort_seed2", "sort", 2, 2),
+    Scene("sort_seed9", "sort", 9, 2),
     Scene("throw_seed1_impulse", "throw", 1, 2, impulse_fraction=0.0025),
 )
 

@@ -54,7 +54,7 @@ COST_RTOL = 1e-9  # path cost: the same float32 D values summed in the same orde
 SIZE_BUDGET_BYTES = 5_000_000
 # One recording per bin task fills the budget; clear-left is proven by tests/test_tasks.py.
 RECORDED_TASKS = ("clean", "sort", "throw")
-REGENERATED = "sort_seed2"  # the cheapest to make again: learning stops after one iteration
+REGENERATED = "sort_seed9"  # the cheapest to make again: learning stops after one iteration
 
 
 def _load_maker():

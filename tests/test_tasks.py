@@ -147,3 +147,24 @@ def test_the_pusher_learns_to_imitate_clear_left(tmp_path):
                              np.random.default_rng(0), torch.Generator().manual_seed(0))
     assert history[0].current_reward < 0.0
     assert run_policy(learner, layout).reward == 0.0
+
+
+def test_bin_task_reward_is_the_euclidean_distance_to_the_nearest_goal_bin():
+    spec = SceneSpec(
+        task="sort",
+        bins=(BinSpec("bin_red", "red", 1.0, depth_m=0.6), BinSpec("bin_blue", "blue", 3.0)),
+        objects=(ObjectSpec("a", "ball", "red", 2.0, 0.9, 0.2),
+                 ObjectSpec("b", "block", "blue", 0.5, 0.9, 0.16)),
+        pusher=PusherSpec(x_m=1.6),
+    ).validate()
+    sort = task_named("sort")
+    ra, rb = spec.objects[0].radius_m, spec.objects[1].radius_m
+    # a on the floor 1 m from its bin; b in bin_red (its bottom 0.6 m down), 2.5 m from its own.
+    d = sort.distance_m(spec, np.array([2.0, 0.5]), np.array([-1, 0]))
+    np.testing.assert_allclose(d, [np.hypot(1.0, ra), np.hypot(2.5, 0.6 - rb)])
+    assert sort.reward(spec, np.array([2.0, 0.5]), np.array([-1, 0])) == pytest.approx(-d.sum())
+    assert sort.reward(spec, np.array([1.0, 3.0]), np.array([0, 1])) == 0.0
+    # clean: any bin counts, the nearest one by Euclidean distance.
+    clean = task_named("clean")
+    d = clean.distance_m(replace(spec, task="clean"), np.array([2.2, 0.5]), np.array([-1, -1]))
+    np.testing.assert_allclose(d, [np.hypot(0.8, ra), np.hypot(0.5, rb)])

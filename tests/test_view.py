@@ -11,7 +11,7 @@ import pytest
 from imitate import cmd_view
 from imitate.cli import main
 
-RECORDING = Path(__file__).resolve().parents[1] / "recordings" / "sort_seed2.rrd"
+RECORDING = Path(__file__).resolve().parents[1] / "recordings" / "sort_seed9.rrd"
 
 
 class NoLaunch:

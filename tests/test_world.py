@@ -288,7 +288,7 @@ def test_pusher_layouts_put_a_goal_pit_ahead_of_every_item(task):
 
     goal_bins = task_named(task).goal_bins
     for seed in range(10):
-        spec = generate_scene(task, seed, 3, for_pusher=True)
+        spec = generate_scene(task, seed, 2, for_pusher=True)
         for o, goals in zip(spec.objects, goal_bins(spec), strict=True):
             assert first_pit_ahead(spec, o.x_m) in goals, (seed, o.name)
     plain = [generate_scene("sort", s, 3) for s in range(10)]
@@ -297,3 +297,21 @@ def test_pusher_layouts_put_a_goal_pit_ahead_of_every_item(task):
         for spec in plain
         for o, goals in zip(spec.objects, task_named("sort").goal_bins(spec), strict=True)
     ), "the hand's layouts include ones the pusher could not solve"
+
+
+def test_sort_layouts_are_the_hands_own_and_unsolvable_ones_say_why():
+    from world.tasks import task_named
+
+    sort = task_named("sort")
+    # A layout the pusher can solve is a layout the hand demonstrates, unchanged.
+    spec = generate_scene("sort", 9, 2, for_pusher=True)
+    assert sort.pusher_blocker(spec) is None and sort.for_pusher(spec) == spec
+    whys = [sort.pusher_blocker(generate_scene("sort", s, 2)) for s in range(40)]
+    assert any(w is None for w in whys)
+    assert any(w is not None and "lies behind" in w for w in whys)
+    assert any(w is not None and "has no bin on its" in w for w in whys)
+    blocked = next(generate_scene("sort", s, 2) for s, w in enumerate(whys) if w is not None)
+    assert sort.for_pusher(blocked) is None  # refused, not recoloured
+    # Three items: almost no draw puts every item's bin first ahead of it, and the error says so.
+    with pytest.raises(SceneError, match="the pusher's body can solve.*the last: "):
+        generate_scene("sort", 0, 3, for_pusher=True)

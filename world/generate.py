@@ -54,7 +54,8 @@ def generate_scene(
     the hand).
 
     `for_pusher` keeps only layouts the pusher's body can solve, as the task judges them
-    (`Task.for_pusher`, which may change items' goals to make them so)."""
+    (`Task.pusher_blocker`), drawing again until one is; nothing is changed to make a layout
+    solvable. If no draw is, the error says why the last one was not."""
     if for_pusher and n_objects > 6:
         raise SceneError(f"n_objects={n_objects} leaves no room for the pusher; use at most 6")
     rules = task_named(task)
@@ -63,14 +64,20 @@ def generate_scene(
     if seed < 0:
         raise SceneError(f"seed={seed!r} must be a non-negative integer")
     rng = np.random.default_rng(seed)
+    blocked = None
     for _ in range(MAX_TRIES):
         spec = _try_layout(rules, n_objects, rng, settings)
         if spec is not None and not rules.keeps(spec):
             spec = None
         if spec is not None and for_pusher:
+            blocked = rules.pusher_blocker(spec) or blocked
             spec = rules.for_pusher(spec)
         if spec is not None:
             return spec.validate()
+    if blocked is not None:
+        raise SceneError(
+            f"none of {MAX_TRIES} {task} layouts of {n_objects} items drawn from seed {seed} is "
+            f"one the pusher's body can solve (the last: {blocked}); use fewer objects")
     raise SceneError(f"could not place {n_objects} objects for task {task!r} with seed {seed}")
 
 
