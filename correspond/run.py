@@ -6,6 +6,7 @@ modules it calls.
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -69,17 +70,26 @@ def seen_spec(spec: SceneSpec, demo: DemoConfig) -> SceneSpec:
     return spec
 
 
-def merge_repeats(models: Sequence[DemonstrationModel]
+def merge_repeats(models: Sequence[DemonstrationModel], spec: SceneSpec | None = None
                   ) -> tuple[DemonstrationModel, tuple[float | None, ...]]:
     """Perceived repeats of one layout -> one model (`observe.model.synchronise`) and each
-    repeat's DTW cost against the reference repeat. Only repeats that show the items most
-    repeats show (by colour and shape) are synchronised: where noise made perception lose or
-    add an item in one, its cost is None."""
+    repeat's DTW cost against the reference repeat. Only repeats that show the same items (by
+    colour and shape) are synchronised: those most repeats agree on among the repeats that
+    show every item of `spec` (the robot knows its own scene's items, as `match_items` does),
+    else among all. A repeat left out (noise made perception lose, add or misread an item in
+    it) has cost None."""
     if len(models) == 1:
         return models[0], (0.0,)
     looks = [tuple(sorted(n.rsplit("_", 1)[0] for n in m.object_names)) for m in models]
-    common = max(looks, key=looks.count)  # the first of the most common, on a tie
-    kept = [r for r, look in enumerate(looks) if look == common]
+    candidates = list(range(len(models)))
+    if spec is not None:
+        wanted = Counter(f"{o.colour}_{o.shape}" for o in spec.objects)
+        showing = [r for r in candidates
+                   if not wanted - Counter(looks[r])]  # every item of the scene seen
+        candidates = showing or candidates
+    common = max((looks[r] for r in candidates),
+                 key=lambda look: sum(looks[r] == look for r in candidates))
+    kept = [r for r in candidates if looks[r] == common]
     costs: list[float | None] = [None] * len(models)
     if len(kept) == 1:
         costs[kept[0]] = 0.0
@@ -96,7 +106,7 @@ def observe_layout(spec: SceneSpec, seed: int, demo: DemoConfig = DEFAULT_DEMO
     frames dropped before the next), merged (`merge_repeats`)."""
     models = [observe_frames(e.frames, e.camera, e.frame_period_s).model
               for e in repeated_demonstrations(seen_spec(spec, demo), seed, demo.repeats)]
-    return merge_repeats(models)
+    return merge_repeats(models, spec)
 
 
 @dataclass(frozen=True)

@@ -172,7 +172,7 @@ def run_story(config: StoryConfig, cache_dir: Path, rng: np.random.Generator,
         observe_frames(e.frames, e.camera, e.frame_period_s, config.perception).model
         for e in islice(repeated_demonstrations(spec, config.seed, config.repeats, episode), 1,
                         None)]
-    observed, dtw_costs = merge_repeats(repeats)
+    observed, dtw_costs = merge_repeats(repeats, spec)
     lap("observe")
     say("model")
     model = explored_model(spec, config.seed, config.model, cache_dir, p.on_explore)

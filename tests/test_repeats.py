@@ -98,7 +98,7 @@ def test_one_misread_repeat_is_outvoted(perceived):
     np.testing.assert_array_equal(alone.model.behaviour, ref.behaviour)
 
 
-def test_repeats_that_show_other_items_are_refused_or_left_out(perceived):
+def test_repeats_that_show_other_items_are_refused_or_left_out(perceived, episodes):
     fewer = replace(perceived, object_names=perceived.object_names[:1],
                     state_index=perceived.state_index[:, :1],
                     state_names=tuple(r[:1] for r in perceived.state_names),
@@ -108,6 +108,12 @@ def test_repeats_that_show_other_items_are_refused_or_left_out(perceived):
     model, costs = merge_repeats([perceived, fewer, slowed(perceived, 2)])
     assert costs[1] is None and costs[0] == pytest.approx(0.0, abs=1e-9)
     assert model.object_names == perceived.object_names
+    # Most repeats lost an item: alone, they win; told the scene's items, the one that saw
+    # every item is kept.
+    model, costs = merge_repeats([fewer, perceived, fewer])
+    assert costs[1] is None and model.object_names == fewer.object_names
+    model, costs = merge_repeats([fewer, perceived, fewer], episodes[0].spec)
+    assert costs == (None, 0.0, None) and model.object_names == perceived.object_names
     with pytest.raises(ImitateError, match="at least one"):
         synchronise([])
 
