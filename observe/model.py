@@ -269,8 +269,8 @@ def synchronise(models: Sequence[DemonstrationModel], band: int | None = None) -
 
     Objects are paired by look (`pair_objects`); a position perception missed at a slice
     takes the track's nearest earlier one for DTW (`_filled`). The reference is the medoid:
-    the repeat whose summed DTW cost to all others is least. Every repeat is aligned to it; each reference
-    slice a then gets one vote per repeat, from the repeat's slices its path maps onto a: the
+    the repeat whose summed DTW cost to all others is least. Every repeat is aligned to it;
+    each reference slice a then gets one vote per repeat, from the repeat's slices its path maps onto a: the
     median of their continuous features (positions, angle, rates) and agent position, and
     the bin and behaviour of the middle one of them. The merged slice takes the median of the
     votes' continuous values and the majority of their bins and behaviours (a tie keeps the
