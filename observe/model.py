@@ -270,13 +270,13 @@ def synchronise(models: Sequence[DemonstrationModel], band: int | None = None) -
     Objects are paired by look (`pair_objects`); a position perception missed at a slice
     takes the track's nearest earlier one for DTW (`_filled`). The reference is the medoid:
     the repeat whose summed DTW cost to all others is least. Every repeat is aligned to it;
-    each reference slice a then gets one vote per repeat, from the repeat's slices its path maps onto a: the
-    median of their continuous features (positions, angle, rates) and agent position, and
-    the bin and behaviour of the middle one of them. The merged slice takes the median of the
-    votes' continuous values and the majority of their bins and behaviours (a tie keeps the
-    reference's); slice times, state names and time features stay the reference's. So one
-    repeat whose perception misread a slice is outvoted by the others, and a repeat that was
-    merely slower maps several slices onto one and changes nothing."""
+    each reference slice a then gets one vote per repeat, from the repeat's slices that its
+    path maps onto a: the median of their continuous features (positions, angle, rates) and
+    agent position, and the bin and behaviour of the middle one of them. The merged slice
+    takes the median of the votes' continuous values and the majority of their bins and
+    behaviours (a tie keeps the reference's); slice times, state names and time features stay
+    the reference's. So one repeat whose perception misread a slice is outvoted by the others,
+    and a repeat that was merely slower maps several slices onto one and changes nothing."""
     if not models:
         raise ImitateError("synchronise needs at least one demonstration model")
     first = models[0]
