@@ -59,7 +59,9 @@ def test_distance_is_non_negative_seeded_and_batched(demo):
 def test_reward_is_zero_only_when_every_item_is_in_a_goal_bin(demo):
     spec = demo.spec
     assert task_reward(spec, np.array([[2.0, 0.3]]), np.array([0])) == 0.0
-    assert task_reward(spec, np.array([[1.3, 0.88]]), np.array([-1])) == pytest.approx(-0.7)
+    # Euclidean, from the item resting on the floor to the bin's opening (thesis ch. 7).
+    assert task_reward(spec, np.array([[1.3, 0.88]]), np.array([-1])) == pytest.approx(
+        -np.hypot(0.7, spec.objects[0].radius_m))
 
 
 def test_pushing_the_ball_right_into_the_pit_earns_reward_zero(demo):
