@@ -12,6 +12,7 @@ import json
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+from itertools import islice
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -38,14 +39,22 @@ from correspond.log import (
     reward_views,
     search_views,
 )
-from correspond.run import Execution, Layout, explored_model, pusher_can_solve, run_policy
+from correspond.run import (
+    MAX_REPEATS,
+    Execution,
+    Layout,
+    explored_model,
+    merge_repeats,
+    run_policy,
+    unsolvable_reason,
+)
 from observe.io import recorded_truth
 from observe.log import camera_overlay, log_observation, observe_report
 from observe.pipeline import Observation, Scores, observe_frames, score, truth_alignment
 from observe.records import PERCEPTION
 from observe.stage_log import BEHAVIOURS_PATH as OBSERVED_BEHAVIOURS_PATH
 from observe.stage_log import FLUENTS_PATH, MODEL_PATH
-from world.demonstrator import run_demonstration
+from world.demonstrator import repeated_demonstrations, run_demonstration
 from world.errors import ImitateError
 from world.fields import Rule, Rules, check_fields
 from world.files import AtomicFiles
@@ -72,6 +81,7 @@ class StoryConfig:
                                                                    stop_after_solved=3))
     model: InternalModelConfig = field(default_factory=InternalModelConfig)
     sarsa: SarsaConfig = field(default_factory=lambda: SarsaConfig(episodes=2000))
+    repeats: int = 1  # demonstrations of the layout, synchronised (correspond.run.DemoConfig)
 
     FIELDS: ClassVar[Rules] = {
         "task": Rule(choices=TASKS),
@@ -82,6 +92,7 @@ class StoryConfig:
         "learn": Rule(),
         "model": Rule(),
         "sarsa": Rule(),
+        "repeats": Rule(1, MAX_REPEATS),
     }
 
     def validate(self) -> StoryConfig:
@@ -158,15 +169,19 @@ def run_story(config: StoryConfig, cache_dir: Path, rng: np.random.Generator,
                          config.perception)
     truth = recorded_truth(episode)
     scores = score(obs, truth.xy_px, truth.labels)
+    repeats = [obs.model] + [
+        observe_frames(e.frames, e.camera, e.frame_period_s, config.perception).model
+        for e in islice(repeated_demonstrations(spec, config.seed, config.repeats, episode), 1,
+                        None)]
+    observed, dtw_costs = merge_repeats(repeats, spec)
     lap("observe")
     say("model")
     model = explored_model(spec, config.seed, config.model, cache_dir, p.on_explore)
-    layout = Layout(config.seed, spec, episode, obs.model, model)
-    if not pusher_can_solve(spec, model):
-        raise UnsolvableLayout(
-            f"seed {config.seed}: the pusher's own model of this {config.task} layout holds no "
-            "state with every item at its goal, so no policy can succeed; try another --seed"
-        )
+    layout = Layout(config.seed, spec, episode, observed, model, dtw_costs)
+    why = unsolvable_reason(spec, model)
+    if why is not None:
+        raise UnsolvableLayout(f"seed {config.seed}: {why}, so no policy can succeed on this "
+                               f"{config.task} layout; try another --seed")
     lap("model")
     say("learn")
     learn_rng, behaviours_rng = rng.spawn(2)
@@ -198,6 +213,8 @@ def story_report(story: Story, record_s: float, out: Path, wall_s: float) -> dic
         "demonstration": {"frames": layout.demonstration.n_frames,
                           "success": layout.demonstration.success},
         "observe": observe_report(story.observation, story.scores),
+        "repeats": story.config.repeats,
+        "dtw_costs": [None if c is None else round(c, 6) for c in layout.dtw_costs],
         "internal_states": layout.model.n_states,
         "iterations": len(history),
         "rewards": [round(r.current_reward, 6) for r in history],
@@ -222,9 +239,10 @@ def story_report(story: Story, record_s: float, out: Path, wall_s: float) -> dic
 
 def story_config_dict(story: Story) -> dict:
     c = story.config
+    extra = {} if c.repeats == 1 else {"repeats": c.repeats}
     return {"task": c.task, "seed": c.seed, "objects": c.n_objects, "learn": asdict(c.learn),
             "model": asdict(c.model), "sarsa": asdict(c.sarsa),
-            "scene": story.layout.spec.to_dict()}
+            "scene": story.layout.spec.to_dict(), **extra}
 
 
 def log_story(rec: rr.RecordingStream, story: Story) -> None:
