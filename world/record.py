@@ -3,8 +3,9 @@ saving.
 
 Logging is an observer: `EpisodeLogger` takes an explicit `rr.RecordingStream` and only reads
 the `Frame`s it is given, one at a time, so an `EpisodeStream` can be saved as it runs
-(`save_stream`); `log_episode` logs an `Episode` held in memory the same way. Points are in the camera model's pixel coordinates (pixel centres at integers, as
-`CameraModel.to_px` gives them), so tools can map them back with `CameraModel.to_m`.
+(`save_stream`); `log_episode` logs an `Episode` held in memory the same way. Points are in
+the camera model's pixel coordinates (pixel centres at integers, as `CameraModel.to_px` gives
+them), so tools can map them back with `CameraModel.to_m`.
 """
 
 from __future__ import annotations
