@@ -1,5 +1,6 @@
 """Speed figures for `imitate bench`: the search and one learning iteration, on a synthetic graph
-of the thesis's size, on a standard layout, and on a real model of the thesis's scale."""
+of the thesis's size, on a standard layout, and on a real model of the thesis's scale; and the
+internal model's exploration rate in simulations per second."""
 
 from __future__ import annotations
 
@@ -10,11 +11,13 @@ import numpy as np
 import torch
 
 from correspond.config import InternalModelConfig, LearnConfig, default_cache_dir
+from correspond.internal_model import build_internal_model
 from correspond.learn import Learner
 from correspond.presets import PRESETS, layout_family
 from correspond.run import Layout, solvable_layouts
 from correspond.search import astar, layer_min_heuristic
 from world.engine import Engine, EngineConfig
+from world.generate import generate_scene
 
 THESIS_STATES = 13_000
 THESIS_ACTIONS = 14
@@ -42,6 +45,19 @@ def astar_seconds(quick: bool) -> float:
     start = time.perf_counter()
     astar(successors, cost, 0)
     return time.perf_counter() - start
+
+
+def model_simulations_per_second(quick: bool) -> float:
+    """(state, action) trials per second of one internal-model build in this process, from an
+    empty cache: a 3-item `clean` layout (seed 0, 10 locations, 2,038 trials; quick: 1 item,
+    6 locations)."""
+    n_objects, n_locations = (1, 6) if quick else (3, 10)
+    spec = generate_scene("clean", THESIS_SEED, n_objects, for_pusher=True)
+    start = time.perf_counter()
+    model = build_internal_model(spec, InternalModelConfig(n_locations=n_locations),
+                                 np.random.default_rng(THESIS_SEED),
+                                 engine=Engine(EngineConfig()))
+    return model.simulations / (time.perf_counter() - start)
 
 
 def learn_iteration_seconds(quick: bool) -> float:

@@ -166,7 +166,7 @@ class Simulator:
 
     def run(self, state: tuple[int, ...], action: int, jitter: np.ndarray) -> tuple[int, ...]:
         self.runs += 1
-        physics = Physics(self.scene_at(state, jitter), "pusher")
+        physics = Physics(self.scene_at(state, jitter), "pusher", truth=False)
         try:
             script = primitive(physics, action, self.cart, self.spacing_m)
             rate = physics.spec.physics.frame_rate_hz

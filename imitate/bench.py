@@ -149,6 +149,7 @@ BENCHMARKS: dict[str, str] = {
     "learn_iteration_seconds": "correspond.bench:learn_iteration_seconds",
     "astar_thesis_seconds": "correspond.bench:astar_thesis_seconds",
     "learn_iteration_thesis_seconds": "correspond.bench:learn_iteration_thesis_seconds",
+    "model_simulations_per_second": "correspond.bench:model_simulations_per_second",
     "sim_render_fps": "imitate.bench:sim_render_fps",
     "sim_render_truth_fps": "imitate.bench:sim_render_truth_fps",
     "perception_fps": "observe.bench:perception_fps",

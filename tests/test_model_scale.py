@@ -27,9 +27,11 @@ from correspond.internal_model import (
 )
 from correspond.presets import PRESETS, layout_of
 from imitate.cli import main
+from world.controllers import pusher_push
 from world.engine import Engine, EngineConfig
 from world.errors import ImitateError
 from world.generate import generate_scene
+from world.physics import Physics
 from world.spec import BinSpec, ObjectSpec, PusherSpec, SceneSpec
 
 IMITATE = [sys.executable, "-m", "imitate.cli"]
@@ -43,6 +45,48 @@ def two_item_scene() -> SceneSpec:
                  ObjectSpec("block", "block", "red", 2.7, 0.8705, 0.14)),
         pusher=PusherSpec(x_m=2.0),
     ).validate()
+
+
+def reference_frame(ph: Physics) -> None:
+    """One frame through pymunk's public API alone, rolling resistance over all items at
+    once: what `Physics.step_frame` computes by its faster calls."""
+    p = ph.spec.pusher
+    for _ in range(ph.substeps):
+        err = ph.pusher_speed_cmd_mps - ph.pusher_body.velocity.x
+        force = max(-p.max_force_n, min(p.max_force_n, p.mass_kg * err / 0.05))
+        ph.pusher_body.apply_force_at_local_point((force, 0.0))
+        ph.space.step(ph.dt_s)
+    ph._read_state()
+    cfg, rows = ph.spec.physics, ph.state_rows()
+    dv = cfg.rolling_resistance * cfg.gravity_mps2 * cfg.frame_period_s
+    speed = np.hypot(rows[:, 3], rows[:, 4])
+    supported = ph.touching[:, 0] + ph.touching[:, 3:].sum(axis=1) > 0
+    for i in np.flatnonzero(ph.is_ball & supported & (np.abs(rows[:, 4]) < 0.2)
+                            & (speed > 1e-3)):
+        rows[i, 3:6] *= max(0.0, speed[i] - dv) / speed[i]
+        ph.bodies[i].velocity = (float(rows[i, 3]), float(rows[i, 4]))
+        ph.bodies[i].angular_velocity = float(rows[i, 5])
+    ph.frame += 1
+
+
+def test_trial_physics_moves_exactly_as_pymunks_public_api_does():
+    spec = two_item_scene()  # the cart pushes the ball (rolling) into the block, then a pit
+    worlds = [Physics(spec, "pusher"), Physics(spec, "pusher", truth=False),
+              Physics(spec, "pusher")]
+    scripts = [pusher_push(w, 0, -1, 0.9) for w in worlds]
+    rolled = 0
+    for frame in range(240):
+        for script in scripts:
+            next(script, None)
+        worlds[0].step_frame()
+        worlds[1].step_frame()
+        reference_frame(worlds[2])
+        rolled += bool(np.abs(worlds[2].v_mps[0]).max() > 0.05)
+        for w in worlds[:2]:
+            assert w.state_rows().tobytes() == worlds[2].state_rows().tobytes(), frame
+            assert w.pusher_body.position == worlds[2].pusher_body.position, frame
+    assert rolled > 20, "the ball must roll for the comparison to mean something"
+    assert worlds[0].events and not worlds[1].events
 
 
 def test_the_model_is_the_same_whatever_the_number_of_workers():

@@ -64,13 +64,17 @@ def static_boxes(spec: SceneSpec) -> list[tuple[float, float, float, float]]:
 
 
 class Physics:
-    """A pymunk world for one scene. `agent` is 'hand', 'pusher' or None (objects only)."""
+    """A pymunk world for one scene. `agent` is 'hand', 'pusher' or None (objects only).
+    Without `truth` the world keeps only the contact counts its dynamics need, not the
+    per-frame contact flags and collision events ground truth reads: the same motion, for
+    runs where only the outcome counts (the internal model's trials)."""
 
-    def __init__(self, spec: SceneSpec, agent: str | None = "hand"):
+    def __init__(self, spec: SceneSpec, agent: str | None = "hand", truth: bool = True):
         if agent not in ("hand", "pusher", None):
             raise ValueError(f"agent={agent!r} is unknown; use 'hand', 'pusher' or None")
         self.spec = spec.validate()
         self.agent = agent
+        self.truth = truth  # keep what ground truth reads: per-frame contact flags and events
         self.frame = 0
         cfg = spec.physics
         self.dt_s = cfg.substep_s
@@ -90,6 +94,9 @@ class Physics:
         self.names = tuple(o.name for o in spec.objects)
         self.is_ball = np.array([o.shape == "ball" for o in spec.objects])
         self.radius_m = np.array([o.radius_m for o in spec.objects])
+        self._balls = [i for i, o in enumerate(spec.objects) if o.shape == "ball"]
+        self._bins = [(k, b.left_m, b.right_m, spec.arena.floor_y_m - b.depth_m)
+                      for k, b in enumerate(spec.bins)]
         self.bodies: list[pymunk.Body] = []
         for i, o in enumerate(spec.objects):
             if o.shape == "ball":
@@ -157,7 +164,7 @@ class Physics:
         self._buffer.clear()
         batch.get_space_bodies(self.space, _FIELDS, self._buffer)
         rows = np.frombuffer(self._buffer.float_buf(), dtype=np.float64).reshape(-1, _STRIDE)
-        self._rows = rows[self._order].copy()
+        self._rows = rows[self._order]  # fancy indexing copies out of the reused buffer
 
     # -- contacts ---------------------------------------------------------------------------
     def _column(self, ct: int) -> int:
@@ -171,6 +178,11 @@ class Physics:
     def _begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
         sa, sb = arbiter.shapes
         ca, cb = sa.collision_type, sb.collision_type
+        if not self.truth:
+            for me, other in ((ca, cb), (cb, ca)):
+                if me >= CT_OBJECT0:
+                    self.touching[me - CT_OBJECT0, self._column(other)] += 1
+            return
         points = arbiter.contact_point_set.points
         p = points[0].point_a if points else sa.body.position
         n = arbiter.normal
@@ -232,37 +244,57 @@ class Physics:
 
     def step_frame(self) -> None:
         """Advance one frame: `substeps` fixed physics steps, then rolling resistance."""
-        self.impact_this_frame[:] = False
-        self.pusher_touch_this_frame[:] = self.touching[:, 1] > 0
-        self.touched_this_frame[:] = self.touching.any(axis=1)
-        pusher = self.pusher_body
+        if self.truth:
+            self.impact_this_frame[:] = False
+            self.pusher_touch_this_frame[:] = self.touching[:, 1] > 0
+            self.touched_this_frame[:] = self.touching.any(axis=1)
+        # The substep loop calls Chipmunk through pymunk's own cffi handle (`pymunk.cp`), the
+        # very calls that Space.step, Body.velocity and Body.apply_force_at_local_point make,
+        # without their Python wrappers: the same numbers at about half the cost. The first
+        # substep goes through Space.step for its checks of the bodies added.
+        cp, space, dt = pymunk.cp, self.space._space, self.dt_s
+        checked = self.frame > 0
+        body = None if self.pusher_body is None else self.pusher_body._body
         p = self.spec.pusher
+        cmd, mass, max_force = self.pusher_speed_cmd_mps, p.mass_kg, p.max_force_n
         for _ in range(self.substeps):
-            if pusher is not None:
-                err = self.pusher_speed_cmd_mps - pusher.velocity.x
-                force = max(-p.max_force_n, min(p.max_force_n, p.mass_kg * err / 0.05))
-                pusher.apply_force_at_local_point((force, 0.0))
-            self.space.step(self.dt_s)
+            if body is not None:
+                err = cmd - cp.cpBodyGetVelocity(body).x
+                force = mass * err / 0.05
+                if force > max_force:
+                    force = max_force
+                elif force < -max_force:
+                    force = -max_force
+                cp.cpBodyApplyForceAtLocalPoint(body, (force, 0.0), (0.0, 0.0))
+            if checked:
+                cp.cpSpaceStep(space, dt)
+            else:
+                self.space.step(dt)
+                checked = True
         self._read_state()
         self._rolling_resistance()
         self.frame += 1
 
     def _rolling_resistance(self) -> None:
         """Balls on a support lose speed at mu_rr * g per second (pymunk has no rolling drag)."""
+        if not self._balls:
+            return
         cfg = self.spec.physics
         dv = cfg.rolling_resistance * cfg.gravity_mps2 * cfg.frame_period_s
-        rows = self._rows
-        speed = np.hypot(rows[:, 3], rows[:, 4])
-        supported = self.touching[:, 0] + self.touching[:, 3:].sum(axis=1) > 0
-        slow_vertical = np.abs(rows[:, 4]) < 0.2
-        for i in np.flatnonzero(self.is_ball & supported & slow_vertical & (speed > 1e-3)):
-            if i == self.grasped:
+        rows, touching = self._rows, self.touching
+        for i in self._balls:
+            _, _, _, vx, vy, omega = rows[i].tolist()
+            if i == self.grasped or not abs(vy) < 0.2:
                 continue
-            scale = max(0.0, speed[i] - dv) / speed[i]
-            rows[i, 3:6] *= scale
+            speed = float(np.hypot(vx, vy))
+            if not speed > 1e-3 or not (touching[i, 0] or touching[i, 3:].any()):
+                continue
+            scale = max(0.0, speed - dv) / speed
+            vx, vy, omega = vx * scale, vy * scale, omega * scale
+            rows[i, 3:6] = (vx, vy, omega)
             body = self.bodies[i]
-            body.velocity = (float(rows[i, 3]), float(rows[i, 4]))
-            body.angular_velocity = float(rows[i, 5])
+            body.velocity = (vx, vy)
+            body.angular_velocity = omega
 
     # -- state ------------------------------------------------------------------------------
     def pose_rows(self) -> list[list[float]]:
@@ -306,12 +338,8 @@ class Physics:
         """Index of the bin whose container holds each point, or -1."""
         out = np.full(len(xy_m), -1, dtype=np.int64)
         floor_y = self.spec.arena.floor_y_m
-        for k, b in enumerate(self.spec.bins):
-            inside = (
-                (xy_m[:, 0] > b.left_m)
-                & (xy_m[:, 0] < b.right_m)
-                & (xy_m[:, 1] < floor_y)
-                & (xy_m[:, 1] > floor_y - b.depth_m)
-            )
-            out[inside] = k
+        x, y = xy_m[:, 0], xy_m[:, 1]
+        below = y < floor_y
+        for k, left_m, right_m, bottom_m in self._bins:
+            out[(x > left_m) & (x < right_m) & below & (y > bottom_m)] = k
         return out
