@@ -243,7 +243,7 @@ def test_a_worker_killed_mid_build_fails_cleanly_and_a_rerun_completes(tmp_path)
     time.sleep(1.0)
     os.kill(pids[0], signal.SIGKILL)
     _, err = proc.communicate(timeout=300)
-    assert proc.returncode == 2
+    assert proc.returncode == 1
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "worker process died" in lines[0]
     assert not list(cache.glob("**/*.npz")), "nothing of the broken build is cached"

@@ -16,15 +16,16 @@ from contextvars import ContextVar, Token
 from dataclasses import dataclass
 from typing import Any
 
-from world.errors import ImitateError
+from world.errors import EnvironmentFailure, ImitateError
 
 ENGINES = ("local", "ray")
 MAX_WORKERS = 64
 RAY_PROBE_TIMEOUT_S = 5.0
 
 
-class WorkerError(ImitateError):
-    """A worker died (killed, out of memory) while the engine ran a map."""
+class WorkerError(EnvironmentFailure):
+    """A worker died (killed, out of memory) while the engine ran a map: the machine failed,
+    not the input (exit code 1)."""
 
 
 @dataclass(frozen=True)
