@@ -19,9 +19,9 @@ what direct simulation gives.
 Exploration goes breadth-first one level at a time, each level's new simulations fanned out
 on the engine in force (`world.engine`), so the model does not depend on the number of
 workers. Reuse pays most where the state is a product of independent parts: a 3-item
-standard layout simulates about half of its (state, action) pairs, the 11,797-state model of
-the `thesis` preset's layout with 52 locations 1 in 22 of them (30,120 simulations, about 330
-CPU seconds; figures in docs/results.md).
+standard layout simulates about half of its (state, action) pairs, the `thesis` preset's
+seed-0 model (36,892 states, 60 actions) 1 in 41 of them (54,182 simulations, about 560 CPU
+seconds on the shared machine; figures in docs/results.md).
 """
 
 from __future__ import annotations

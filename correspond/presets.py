@@ -8,9 +8,9 @@ space. What multiplies is independence: the configurations left of the cart time
 of it times where the cart stands between them. So the family parks the cart in the middle of
 a wide arena with the bins at the walls, puts half the items on each side near it (long runs
 to the pits), and uses a dense grid of small items (every side about 23 locations long). The
-count is steep in the grid: seed 0 has 11,797 states with 52 locations and more than 20,000
-with 56 (`docs/results.md`). Its learning leads A* by the layer-minimum heuristic: with h = 0
-an untrained D settles nearly every node of so large a model.
+count is steep in the grid: seed 0 has 11,797 states with 52 locations and 36,892 with 56
+(`docs/results.md` has the per-seed table). Its learning leads A* by the layer-minimum
+heuristic: with h = 0 an untrained D settles nearly every node of so large a model.
 """
 
 from __future__ import annotations
