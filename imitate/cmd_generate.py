@@ -247,9 +247,6 @@ def perceived_columns(stream, images: list) -> dict[str, Any]:
 
 
 def _run_rrd(job: Job) -> dict[str, Any]:
-    from world.demonstrator import run_demonstration
-    from world.record import save_episode
-
     root = Path(job.root)
     rrd, report = (root / p.format(seed=job.seed) for p in (RRD_PATH, RRD_REPORT_PATH))
     rel = str(rrd.relative_to(root))
@@ -263,20 +260,43 @@ def _run_rrd(job: Job) -> dict[str, Any]:
         spec = job.settings.scene(job.seed)
     except SceneError as exc:
         return _row(job, "skipped", str(exc))
-    episode = run_demonstration(spec, job.seed)
-    if not episode.success:
-        return _row(job, "failed", episode.failure(), episode.n_frames)
     rrd.parent.mkdir(parents=True, exist_ok=True)
-    with AtomicFiles() as files:
-        if job.settings.observe:
-            from imitate.cmd_demo import observe_episode
-
-            observe_episode(episode, rrd, files=files)
-        else:
-            save_episode(episode, rrd, files)
-        files.write_json(report, {"seed": job.seed, "task": spec.task,
-                                  "frames": episode.n_frames, "success": True})
+    files = AtomicFiles()
+    try:
+        episode = _record(job.settings, spec, job.seed, rrd, files)
+        if episode.success:
+            files.write_json(report, {"seed": job.seed, "task": spec.task,
+                                      "frames": episode.n_frames, "success": True})
+    except BaseException:
+        files.discard()
+        raise
+    if not episode.success:
+        files.discard()
+        return _row(job, "failed", episode.failure(), episode.n_frames)
+    files.commit()
     return _row(job, "ok", None, episode.n_frames, True, rel)
+
+
+def _record(settings: Settings, spec: SceneSpec, seed: int, rrd: Path, files: AtomicFiles):
+    """Run the demonstration of `seed` into the recording `rrd` (staged in `files`), each
+    frame encoded as it is made, and return its `Episode` (truth and outcome). With `observe`
+    the episode is held in memory instead, as perception needs all its frames at once, and
+    recorded only if it succeeds."""
+    from world.demonstrator import demonstration_script, run_demonstration
+    from world.episode import EpisodeStream
+    from world.hand import time_limit_s
+    from world.record import save_stream
+
+    if not settings.observe:
+        stream = EpisodeStream(spec, "hand", demonstration_script, seed,
+                               max_duration_s=time_limit_s(spec))
+        return save_stream(stream, rrd, files)
+    from imitate.cmd_demo import observe_episode
+
+    episode = run_demonstration(spec, seed)
+    if episode.success:
+        observe_episode(episode, rrd, files=files)
+    return episode
 
 
 def read_manifest(root: Path) -> dict[int, dict[str, Any]]:

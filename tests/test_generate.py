@@ -263,3 +263,18 @@ def test_rrd_format_writes_one_recording_per_seed(tmp_path: Path,
         store = RrdReader(root / r["path"]).store()
         images = sum(c.num_rows for c in store.stream() if c.entity_path == "/camera/image")
         assert images == r["frames"]
+
+
+def test_rrd_failed_seed_leaves_no_recording(tmp_path: Path, capsys: pytest.CaptureFixture,
+                                             monkeypatch: pytest.MonkeyPatch):
+    import world.hand
+
+    monkeypatch.setattr(world.hand, "time_limit_s", lambda spec: 1.0)
+    root = tmp_path / "rrd"
+    code, out, err = run(capsys, "generate", "--task", "clean", "--seeds", "0:1", "--objects",
+                         "1", "--format", "rrd", "--out", str(root))
+    assert code == 0, err
+    [row] = manifest(root)
+    assert row["status"] == "failed" and "ran out of time" in row["reason"]
+    assert row["path"] is None and row["frames"] == 31
+    assert not [p for p in (root / "episodes").rglob("*") if p.is_file()]
