@@ -16,7 +16,7 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn
@@ -30,6 +30,9 @@ from world.generate import MAX_OBJECTS, generate_scene
 from world.spec import CameraConfig, SceneSpec
 from world.tasks import TASKS, task_named
 from world.visuals import VISUALS, with_visuals
+
+if TYPE_CHECKING:
+    from world.episode import Episode
 
 FORMATS = ("lerobot", "rrd")
 DEFAULT_OBJECTS = 3
@@ -277,7 +280,8 @@ def _run_rrd(job: Job) -> dict[str, Any]:
     return _row(job, "ok", None, episode.n_frames, True, rel)
 
 
-def _record(settings: Settings, spec: SceneSpec, seed: int, rrd: Path, files: AtomicFiles):
+def _record(settings: Settings, spec: SceneSpec, seed: int, rrd: Path, files: AtomicFiles
+            ) -> Episode:
     """Run the demonstration of `seed` into the recording `rrd` (staged in `files`), each
     frame encoded as it is made, and return its `Episode` (truth and outcome). With `observe`
     the episode is held in memory instead, as perception needs all its frames at once, and
