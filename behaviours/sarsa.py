@@ -25,12 +25,12 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
+from typing import ClassVar, Protocol
 
 import numpy as np
 
 from world.errors import ImitateError
-from world.fields import Rule, check_fields
+from world.fields import Rule, Rules, check_fields
 
 MISSED_END = -1.0  # what a performer's stop away from its end's items pays (behaviours.roles)
 
@@ -48,19 +48,21 @@ class SarsaConfig:
     expected: bool = True  # Expected SARSA target; False: the sampled next action's Q
     untried_first: bool = False  # train: an action a row never took before epsilon-greedy
 
+    FIELDS: ClassVar[Rules] = {
+        "episodes": Rule(1, 1_000_000),
+        "alpha": Rule(0.0, 1.0, open_lo=True),
+        "gamma": Rule(0.0, 1.0),
+        "epsilon": Rule(0.0, 1.0),
+        "epsilon_final": Rule(0.0, 1.0),
+        "step_cost": Rule(0.0, 1.0),
+        "max_steps": Rule(1, 1000),
+        "q_init": Rule(-1000.0, 1000.0),
+        "expected": Rule(),
+        "untried_first": Rule(),
+    }
+
     def validate(self) -> SarsaConfig:
-        check_fields(self, {
-            "episodes": Rule(1, 1_000_000),
-            "alpha": Rule(0.0, 1.0, open_lo=True),
-            "gamma": Rule(0.0, 1.0),
-            "epsilon": Rule(0.0, 1.0),
-            "epsilon_final": Rule(0.0, 1.0),
-            "step_cost": Rule(0.0, 1.0),
-            "max_steps": Rule(1, 1000),
-            "q_init": Rule(-1000.0, 1000.0),
-            "expected": Rule(),
-            "untried_first": Rule(),
-        })
+        check_fields(self)
         if not self.epsilon_final <= self.epsilon:
             raise ImitateError(
                 f"epsilon={self.epsilon}, epsilon_final={self.epsilon_final}: need "

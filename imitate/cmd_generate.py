@@ -23,7 +23,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsed
 
 from imitate.args import config_option, int_in
 from imitate.summary import print_rows, progress_bar
-from world.engine import ENGINES, MAX_WORKERS, Engine, EngineConfig
+from world.engine import ENGINES, Engine, EngineConfig
 from world.errors import CorruptFile, ImitateError, SceneError
 from world.files import AtomicFiles, check_writable, environment_failure, write_text_atomic
 from world.generate import MAX_OBJECTS, generate_scene
@@ -88,7 +88,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="also run perception on each episode's frames: the dataset gains the "
                    "perceived positions and behaviours of its objects (observed.xy_px, "
                    "observed.label); an episode's frames are then held in memory")
-    p.add_argument("--workers", type=int_in(1, MAX_WORKERS), default=1, metavar="W",
+    p.add_argument("--workers", type=config_option("world.engine.EngineConfig", "workers"),
+                   default=1, metavar="W",
                    help="worker processes (local) or CPUs of a Ray started here (default 1)")
     p.add_argument("--engine", choices=ENGINES, default="local",
                    help="local worker processes, or Ray tasks (pip install -e \".[ray]\")")

@@ -12,7 +12,7 @@ from correspond.config import MAX_ITEMS, UPDATES, LearnConfig, default_cache_dir
 from correspond.presets import PRESETS, layout_family, preset_named
 from imitate.args import add_model_arguments, config_option, int_in, output_path
 from imitate.summary import print_rows, progress_bar, versioned
-from world.engine import MAX_WORKERS, Engine, EngineConfig
+from world.engine import Engine, EngineConfig
 from world.errors import ImitateError, TaskFailed
 from world.files import AtomicFiles, check_writable, same_path
 from world.record import write_recording
@@ -42,7 +42,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--preset", choices=sorted(PRESETS), default=None,
                    help="a layout family (sets items and locations): thesis = the thesis's "
                    "scale, internal models of 13,000+ states")
-    p.add_argument("--workers", type=int_in(1, MAX_WORKERS), default=1, metavar="W",
+    p.add_argument("--workers", type=config_option("world.engine.EngineConfig", "workers"),
+                   default=1, metavar="W",
                    help="worker processes exploring the internal models (default 1)")
     p.add_argument("--iterations", type=config_option("correspond.config.LearnConfig",
                                                       "iterations"), default=100, metavar="M",

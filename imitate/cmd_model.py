@@ -14,9 +14,9 @@ from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsed
 
 from correspond.config import default_cache_dir
 from correspond.presets import PRESETS, layout_of
-from imitate.args import add_model_arguments, int_in, output_path
+from imitate.args import add_model_arguments, config_option, int_in, output_path
 from imitate.summary import print_rows, progress_bar, versioned
-from world.engine import ENGINES, MAX_WORKERS, Engine, EngineConfig
+from world.engine import ENGINES, Engine, EngineConfig
 from world.errors import TaskFailed
 from world.files import check_writable, write_json_atomic
 from world.tasks import TASKS
@@ -38,7 +38,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="items in the layout (default 2, a preset sets its own; 3 in demo)")
     p.add_argument("--preset", choices=sorted(PRESETS), default=None,
                    help="a layout family: thesis = the thesis's scale (13,000+ states)")
-    p.add_argument("--workers", type=int_in(1, MAX_WORKERS), default=1, metavar="W",
+    p.add_argument("--workers", type=config_option("world.engine.EngineConfig", "workers"),
+                   default=1, metavar="W",
                    help="worker processes (local) or CPUs of a Ray started here (default 1)")
     p.add_argument("--engine", choices=ENGINES, default="local",
                    help="local worker processes, or Ray tasks (pip install -e \".[ray]\")")

@@ -8,7 +8,7 @@ import time
 from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn
 
-from imitate.args import int_in, output_path
+from imitate.args import config_option, int_in, output_path
 from imitate.summary import print_rows, progress_bar
 from world.files import check_writable
 from world.visuals import VISUALS
@@ -27,9 +27,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--visuals", choices=VISUALS, nargs="+", default=["hard"],
                    help="visuals presets, taken in turn per episode (default hard)")
-    p.add_argument("--episodes", type=int_in(1, 10_000), default=DEFAULT_EPISODES, metavar="N",
+    p.add_argument("--episodes", type=config_option("observe.learned.TrainConfig", "episodes"),
+                   default=DEFAULT_EPISODES, metavar="N",
                    help=f"demonstrations to learn from (default {DEFAULT_EPISODES})")
-    p.add_argument("--steps", type=int_in(1, 1_000_000), default=DEFAULT_STEPS, metavar="S",
+    p.add_argument("--steps", type=config_option("observe.learned.TrainConfig", "steps"),
+                   default=DEFAULT_STEPS, metavar="S",
                    help=f"optimiser steps (default {DEFAULT_STEPS})")
     p.add_argument("--seed", type=int_in(0), default=0, metavar="N",
                    help="seed for the scenes, the initial weights and the crops (default 0)")

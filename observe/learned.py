@@ -23,6 +23,7 @@ import math
 from dataclasses import asdict, dataclass
 from importlib import resources
 from pathlib import Path
+from typing import ClassVar
 
 import cv2
 import numpy as np
@@ -35,6 +36,7 @@ from observe.records import BinObservation, Tracks
 from world.camera import CameraModel
 from world.demonstrator import run_demonstration
 from world.errors import ImitateError, SceneError
+from world.fields import Rule, Rules, check_fields
 from world.files import write_atomic
 from world.generate import generate_scene
 from world.render import HAND_EDGE_RGB, HAND_RGB, MARKER_RGB, SKY_RGB, pale
@@ -81,20 +83,26 @@ class TrainConfig:
     lr: float = 3e-3
     width: int = 16
 
+    FIELDS: ClassVar[Rules] = {
+        "episodes": Rule(1, 10_000, doc="demonstrations to learn from"),
+        "frame_stride": Rule(1, doc="every n-th frame of a demonstration is taken"),
+        "steps": Rule(1, 1_000_000, doc="Adam steps"),
+        "batch": Rule(1, doc="crops per step"),
+        "crop_px": Rule(16, unit="px", doc="side of a square training crop, a multiple of 4"),
+        "lr": Rule(0.0, 1.0, open_lo=True, example="3e-3", doc="peak learning rate"),
+        "width": Rule(1, doc="channels of the network"),
+    }
+
     def validate(self) -> TrainConfig:
+        check_fields(self)
         if self.episodes < MIN_EPISODES:
             raise ImitateError(
                 f"{self.episodes} episode(s) are too few to train on: the segmenter must see "
                 f"every task; give --episodes {MIN_EPISODES} or more (24 makes the default model)"
             )
-        for name in ("frame_stride", "steps", "batch", "width"):
-            if getattr(self, name) < 1:
-                raise ImitateError(f"TrainConfig.{name}={getattr(self, name)!r} must be >= 1")
-        if self.crop_px < 16 or self.crop_px % 4:
-            raise ImitateError(f"TrainConfig.crop_px={self.crop_px!r} must be a multiple of 4, "
-                               ">= 16; use e.g. 128")
-        if not 0 < self.lr < 1:
-            raise ImitateError(f"TrainConfig.lr={self.lr!r} must be in (0, 1), e.g. 3e-3")
+        if self.crop_px % 4:
+            raise ImitateError(f"TrainConfig.crop_px={self.crop_px!r} must be a multiple of 4 "
+                               "(the network's stride); use e.g. 128")
         return self
 
 

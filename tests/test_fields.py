@@ -18,9 +18,11 @@ from correspond.config import InternalModelConfig, LearnConfig
 from imitate.args import config_option
 from imitate.story import StoryConfig
 from observe.fluents import FluentConfig
+from observe.learned import TrainConfig
 from observe.segment import SegmentConfig
 from observe.track import TrackConfig
-from world.fields import FieldError, Rule, check_fields
+from world.engine import EngineConfig
+from world.fields import FieldError, Rule, check_fields, kinds_of
 from world.generate import generate_scene
 from world.physics import Physics
 from world.spec import (
@@ -36,7 +38,7 @@ from world.spec import (
 
 ROOT = Path(__file__).parents[1]
 CONFIGS = (LearnConfig, InternalModelConfig, TrackConfig, FluentConfig, SegmentConfig,
-           SarsaConfig, BehaviourConfig, StoryConfig, PhysicsConfig)
+           SarsaConfig, BehaviourConfig, StoryConfig, PhysicsConfig, EngineConfig, TrainConfig)
 
 
 def validate(config: object) -> None:
@@ -45,13 +47,46 @@ def validate(config: object) -> None:
 
 @pytest.mark.parametrize("cls", [*CONFIGS, CameraConfig], ids=lambda c: c.__name__)
 def test_every_field_of_every_config_is_checked(cls):
-    """Defaults pass; a string in any field is rejected naming that field (so no field is
-    left out of a table: the checker refuses a table that does not match the fields)."""
+    """Defaults pass; a string in any field (a number in a free string field) is rejected
+    naming that field (so no field is left out of a table: the checker refuses a table that
+    does not match the fields)."""
     validate(cls())
     for f in fields(cls):
+        rule = getattr(cls, "FIELDS", {}).get(f.name, Rule(name=True))
+        free = kinds_of(cls)[f.name].base is str and not (rule.choices or rule.name)
+        bad = 1 if free else "x"
         with pytest.raises(FieldError) as info:
-            validate(replace(cls(), **{f.name: "x"}))
-        assert f"{f.name}='x'" in str(info.value)
+            validate(replace(cls(), **{f.name: bad}))
+        assert f"{f.name}={bad!r}" in str(info.value)
+
+
+def bad_values(cls: type) -> list[tuple[str, object]]:
+    """(field, value) pairs the field's rule refuses: just past each bound, NaN for a number,
+    an unknown word for a choice."""
+    out = []
+    for name, rule in cls.FIELDS.items():
+        base = kinds_of(cls)[name].base
+        if base in (int, float) and rule.lo is not None:
+            out.append((name, rule.lo if rule.open_lo else rule.lo - 1))
+            if rule.hi is not None:
+                out.append((name, rule.hi + 1))
+        if base is float:
+            out.append((name, float("nan")))
+        if rule.choices:
+            out.append((name, "nope"))
+    return out
+
+
+@pytest.mark.parametrize(("cls", "name", "value"), [
+    (cls, name, value) for cls in (SarsaConfig, EngineConfig, TrainConfig)
+    for name, value in bad_values(cls)], ids=str)
+def test_a_value_outside_a_fields_rule_is_refused_naming_field_value_and_range(cls, name, value):
+    with pytest.raises(FieldError) as info:
+        replace(cls(), **{name: value}).validate()
+    message = str(info.value)
+    assert message.startswith(f"{cls.__name__}.{name}=")
+    rule = cls.FIELDS[name]
+    assert (rule.interval() if rule.lo is not None else ", ".join(rule.choices)) in message
 
 
 def test_a_table_that_misses_a_field_is_a_programming_error():
@@ -87,6 +122,9 @@ def test_numbers_integers_booleans_and_bounds():
     (InternalModelConfig, "n_locations", "correspond.config.InternalModelConfig"),
     (LearnConfig, "iterations", "correspond.config.LearnConfig"),
     (CameraConfig, "noise_sigma", "world.spec.CameraConfig"),
+    (EngineConfig, "workers", "world.engine.EngineConfig"),
+    (TrainConfig, "episodes", "observe.learned.TrainConfig"),
+    (TrainConfig, "steps", "observe.learned.TrainConfig"),
 ])
 def test_options_read_their_range_from_the_config(config, name, option):
     rule = config.FIELDS[name]

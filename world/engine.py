@@ -14,9 +14,10 @@ import socket
 from collections.abc import Callable, Sequence
 from contextvars import ContextVar, Token
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 from world.errors import EnvironmentFailure, ImitateError
+from world.fields import Rule, Rules, check_fields
 
 ENGINES = ("local", "ray")
 MAX_WORKERS = 64
@@ -37,14 +38,15 @@ class EngineConfig:
     workers: int = 1
     ray_address: str | None = None
 
+    FIELDS: ClassVar[Rules] = {
+        "engine": Rule(choices=ENGINES, doc="where the work runs"),
+        "workers": Rule(1, MAX_WORKERS, doc="processes, or CPUs of a Ray started here; use at "
+                        "most the number of cores you can spare"),
+        "ray_address": Rule(doc="a running Ray cluster (host:port, ray://host:port or auto)"),
+    }
+
     def validate(self) -> EngineConfig:
-        if self.engine not in ENGINES:
-            raise ImitateError(f"engine={self.engine!r} is unknown; choose one of {ENGINES}")
-        if not 1 <= self.workers <= MAX_WORKERS:
-            raise ImitateError(
-                f"workers={self.workers} is outside [1, {MAX_WORKERS}]; use at most the number "
-                "of cores you can spare"
-            )
+        check_fields(self)
         if self.ray_address is not None and self.engine != "ray":
             raise ImitateError("a Ray address needs engine='ray' (--engine ray)")
         return self
