@@ -5,6 +5,7 @@ frames, reward, labels, primitives, grasp); vector environments; bad input."""
 from __future__ import annotations
 
 import importlib.util
+import inspect
 import subprocess
 import sys
 import warnings
@@ -19,6 +20,7 @@ from gymnasium.utils.env_checker import check_env, data_equivalence
 import imitate.envs
 from correspond.internal_model import SETTLE_SPEED_MPS, action_names
 from imitate.bench import run_benchmarks
+from imitate.envs.core import config_rules
 from world.controllers import pusher_push
 from world.demonstrator import run_demonstration
 from world.generate import generate_scene
@@ -324,6 +326,29 @@ def test_bad_arguments_name_the_value_and_the_choices(kwargs, message):
     if "render_mode" not in kwargs:  # gym.make serves 'human' through its HumanRendering
         with pytest.raises(ValueError, match=message):
             make(**kwargs)
+
+
+def env_bad_values() -> list[tuple[type, str, object]]:
+    """(env, argument, value) for every argument of both envs that sets an `EnvConfig` field:
+    the wrong type, just past each bound of its rule, an unknown word for a choice."""
+    out = []
+    for env in (imitate.envs.PusherEnv, imitate.envs.HandEnv):
+        arguments = inspect.signature(env).parameters
+        for name, rule in config_rules(env.MAX_OBJECTS, env.ACTION_TYPES).items():
+            if name not in arguments:
+                continue
+            values = [1 if isinstance(arguments[name].default, str) or rule.choices else "x"]
+            if rule.lo is not None:
+                values += [rule.lo if rule.open_lo else rule.lo - 1, rule.hi + 1]
+            values += ["nope"] if rule.choices else []
+            out += [(env, name, value) for value in values]
+    return out
+
+
+@pytest.mark.parametrize(("env", "name", "value"), env_bad_values(), ids=str)
+def test_every_env_argument_is_checked_by_its_rule(env, name, value):
+    with pytest.raises(ValueError, match=f"^{name}="):
+        env(**{name: value})
 
 
 def test_bad_ids_and_hand_arguments():
