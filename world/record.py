@@ -14,6 +14,7 @@ import hashlib
 import json
 import os
 import shutil
+import tempfile
 import uuid
 import warnings
 from collections.abc import Callable, Iterable, Iterator
@@ -29,7 +30,7 @@ from rerun.chunk import RrdReader
 from world.camera import CameraModel
 from world.episode import Episode, EpisodeStream, Frame
 from world.errors import EnvironmentFailure, ImitateError
-from world.files import AtomicFiles, temp_path
+from world.files import AtomicFiles
 from world.physics import CollisionEvent
 from world.quiet import captured_stderr
 from world.render import HAND_RGB, PUSHER_RGB, SKY_RGB
@@ -473,7 +474,8 @@ def write_recording(
     files: AtomicFiles | None = None,
 ) -> Path:
     """Write one recording to `path` through the project's atomic writer: encoded into a
-    temp file beside `path` as it is logged (`stream_recording`), fsynced, read back
+    scratch file as it is logged (`stream_recording`), copied into a temp file beside `path`,
+    fsynced, read back
     (`verify_recording`) and renamed into place -- with the other files of `files` when given
     (both or neither), else at once. Equal data gives equal files."""
     path = Path(path)
@@ -484,16 +486,15 @@ def write_recording(
             f"directory {str(path.parent)!r} for the recording does not exist; create it first"
         )
     def fill(out: IO[bytes]) -> None:
-        # Rerun saves to a scratch file of its own (a temp name, so a killed run's is cleared
-        # like any other), copied into `out` by the project's writer: a full disk fails here,
-        # as an OSError, and not only in a Rust log line.
-        scratch = temp_path(path)
-        try:
+        # Rerun saves to a scratch file in the system's temporary directory, copied into `out`
+        # by the project's writer: a full disk at `path` fails in that copy, as an OSError.
+        # Not beside `path`: once a full disk has stopped Rerun's file writer, every later call
+        # on its stream (flush, disconnect, even dropping it) waits for that writer forever.
+        with tempfile.TemporaryDirectory(prefix="imitate-") as scratch_dir:
+            scratch = Path(scratch_dir) / path.name
             stream_recording(scratch, recording_id, name, blueprint, log)
             with open(scratch, "rb") as src:
                 shutil.copyfileobj(src, out, COPY_BYTES)
-        finally:
-            scratch.unlink(missing_ok=True)
 
     def verify(tmp: Path) -> None:
         if tmp.stat().st_size == 0:
