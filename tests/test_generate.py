@@ -104,7 +104,10 @@ def test_seeds_whose_files_went_are_made_again(one_worker: Path, tmp_path: Path,
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
 def test_resume_after_an_interrupt(sig: signal.Signals, one_worker: Path, tmp_path: Path):
     root = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "imitate.cli", *ARGS, "--out", str(root), "--workers", "2"]
+    # More seeds than `one_worker`'s, so the signal lands while episodes are still being made
+    # (on a fast machine three 1-item episodes are done within the half second below).
+    longer = [a if a != "0:3" else "0:12" for a in ARGS]
+    cmd = [sys.executable, "-m", "imitate.cli", *longer, "--out", str(root), "--workers", "2"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
     first = root / "meta/episodes/chunk-000/file-000.parquet"
@@ -124,7 +127,10 @@ def test_resume_after_an_interrupt(sig: signal.Signals, one_worker: Path, tmp_pa
             with av.open(str(p)) as c:
                 assert sum(1 for _ in c.decode(video=0)) > 30
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    assert digests(root) == digests(one_worker)
+    assert [r["status"] for r in manifest(root)] == ["ok"] * 12
+    made, alone = digests(root), digests(one_worker)
+    episodes = [k for k in alone if k.startswith(("data/", "videos/"))]
+    assert episodes and all(made[k] == alone[k] for k in episodes)
 
 
 def test_skipped_and_failed_seeds(tmp_path: Path, capsys: pytest.CaptureFixture,
