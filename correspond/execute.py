@@ -37,6 +37,23 @@ def task_reward(spec: SceneSpec, xy_m: np.ndarray, bin_index: np.ndarray) -> flo
     return task_named(spec.task).reward(spec, xy_m[:, 0], bin_index)
 
 
+def run_and_settle(physics: Physics, action: int, cart_x_m: np.ndarray,
+                   spacing: float) -> Iterator[None]:
+    """An episode script's steps for one primitive: run it (at most `ACTION_TIMEOUT_S`; a
+    primitive that cannot run ends at once), then let the world settle (at most `SETTLE_S`),
+    as the internal model's exploration does."""
+    rate = physics.spec.physics.frame_rate_hz
+    try:
+        yield from islice(primitive(physics, action, cart_x_m, spacing),
+                          int(ACTION_TIMEOUT_S * rate))
+    except ControlError:
+        pass
+    for _ in range(int(SETTLE_S * rate)):
+        if settled(physics):
+            break
+        yield
+
+
 def execute_policy(
     spec: SceneSpec, model: InternalModel, actions: Sequence[int], seed: int,
     render: bool = True,
@@ -87,22 +104,13 @@ def execute_closed_loop(
     states, actions = [start], []
 
     def script(physics: Physics, rng: np.random.Generator) -> Iterator[None]:
-        rate = physics.spec.physics.frame_rate_hz
         s = start
         for _ in range(max_steps):
             a = policy(s)
             if a is None:
                 return
             actions.append(a)
-            try:
-                yield from islice(primitive(physics, a, model.cart_x_m, spacing),
-                                  int(ACTION_TIMEOUT_S * rate))
-            except ControlError:
-                pass
-            for _ in range(int(SETTLE_S * rate)):
-                if settled(physics):
-                    break
-                yield
+            yield from run_and_settle(physics, a, model.cart_x_m, spacing)
             s = model.index.get(sim.snap(physics), -1)
             if s < 0 or s in states:
                 return
@@ -153,20 +161,11 @@ def execute_replanning(
 
     def script(physics: Physics, rng: np.random.Generator) -> Iterator[None]:
         nonlocal replans
-        rate = physics.spec.physics.frame_rate_hz
         steps = plan_steps(plan)
         while steps:
             a, expected, j = steps.pop(0)
             actions.append(a)
-            try:
-                yield from islice(primitive(physics, a, model.cart_x_m, spacing),
-                                  int(ACTION_TIMEOUT_S * rate))
-            except ControlError:
-                pass
-            for _ in range(int(SETTLE_S * rate)):
-                if settled(physics):
-                    break
-                yield
+            yield from run_and_settle(physics, a, model.cart_x_m, spacing)
             s = model.index.get(sim.snap(physics), -1)
             states.append(s)
             if s != expected and s >= 0 and replans < max_replans:
