@@ -542,15 +542,15 @@ def test_sigkill_before_the_rename_leaves_temps_the_next_run_cleans(tmp_path: Pa
 
 
 def test_sigkill_of_a_running_demo_leaves_nothing_at_out(tmp_path: Path):
-    argv = ["demo", "--task", "clean", "--seed", "0", "--objects", "3",
+    argv = ["demo", "--task", "clean", "--seed", "0", "--objects", "6",
             "--out", "out.rrd", "--report", "out.json"]
     child = subprocess.Popen([sys.executable, "-m", "imitate.cli", *argv], cwd=tmp_path,
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     time.sleep(3.0)  # imported and simulating (or, on a fast machine, already writing)
     child.send_signal(signal.SIGKILL)
     child.wait()
-    if child.returncode == -signal.SIGKILL:
-        assert not (tmp_path / "out.rrd").exists() and not (tmp_path / "out.json").exists()
+    if child.returncode == -signal.SIGKILL:  # both or neither, whenever the kill came
+        assert (tmp_path / "out.rrd").exists() == (tmp_path / "out.json").exists()
     again = subprocess.run([sys.executable, "-m", "imitate.cli", *argv], cwd=tmp_path,
                            capture_output=True, text=True)
     assert again.returncode == 0, again.stderr

@@ -10,6 +10,8 @@ them), so tools can map them back with `CameraModel.to_m`.
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import hashlib
 import json
 import os
@@ -58,6 +60,7 @@ REWARD_PATH = "world/reward"
 SUCCESS_PATH = "world/success"
 COPY_BYTES = 1 << 20  # block size of the copy from Rerun's scratch file
 FLUSH_FRAMES = 256  # frames between flushes of a recording stream (see OrderedStream)
+_LIBC = ctypes.CDLL(ctypes.util.find_library("c")) if ctypes.util.find_library("c") else None
 _RECORDING_NAMESPACE = uuid.UUID("6f1d6c1e-2f7a-4b8e-9a53-0c4f1f7e5a10")
 
 
@@ -333,6 +336,15 @@ def _components(items) -> tuple[str, ...]:
     return tuple(sorted(names))
 
 
+def _return_freed_heap() -> None:
+    """Hand the C heap's freed pages back to the system (glibc's malloc_trim): the frames'
+    encoders free their buffers, but the heap they fragment would otherwise keep growing with
+    the episode's length. A no-op where the C library has no malloc_trim."""
+    trim = getattr(_LIBC, "malloc_trim", None)
+    if trim is not None:
+        trim(0)
+
+
 class OrderedStream:
     """A `rr.RecordingStream` whose chunks come out in the order they were logged.
 
@@ -355,6 +367,7 @@ class OrderedStream:
     def _flush(self) -> None:
         self._rec.flush()
         self._pending.clear()
+        _return_freed_heap()
 
     def __getattr__(self, name: str):
         return getattr(self._rec, name)
