@@ -30,7 +30,7 @@ from world.hand import time_limit_s
 from world.record import log_episode, recording_id_for, save_stream, write_recording
 from world.spec import CameraConfig, SceneSpec, load_scene
 from world.tasks import TASKS
-from world.visuals import VISUALS, with_visuals
+from world.visuals import VISUALS, with_picture
 
 if TYPE_CHECKING:
     from correspond.match_log import Match
@@ -123,13 +123,7 @@ def scene_for(args: argparse.Namespace) -> SceneSpec:
             )
         spec = generate_scene(args.task, args.seed, args.objects or DEFAULT_OBJECTS,
                               for_pusher=args.for_pusher)
-    if args.visuals is not None:
-        spec = with_visuals(spec, args.visuals)
-    if args.noise is not None:
-        spec = spec.with_camera(noise_sigma=args.noise)
-    if args.impulse is not None:
-        spec = spec.with_camera(impulse_fraction=args.impulse)
-    return spec
+    return with_picture(spec, args.visuals, args.noise, args.impulse)
 
 
 def check_arguments(args: argparse.Namespace) -> None:

@@ -29,7 +29,7 @@ from world.files import AtomicFiles, check_writable, environment_failure, write_
 from world.generate import MAX_OBJECTS, generate_scene
 from world.spec import CameraConfig, SceneSpec
 from world.tasks import TASKS, task_named
-from world.visuals import VISUALS, with_visuals
+from world.visuals import VISUALS, with_picture
 
 if TYPE_CHECKING:
     from world.episode import Episode
@@ -119,13 +119,7 @@ class Settings:
 
     def scene(self, seed: int) -> SceneSpec:
         spec = generate_scene(self.task, seed, self.objects)
-        if self.visuals is not None:
-            spec = with_visuals(spec, self.visuals)
-        if self.noise is not None:
-            spec = spec.with_camera(noise_sigma=self.noise)
-        if self.impulse is not None:
-            spec = spec.with_camera(impulse_fraction=self.impulse)
-        return spec
+        return with_picture(spec, self.visuals, self.noise, self.impulse)
 
 
 @dataclass(frozen=True)

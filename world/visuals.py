@@ -143,6 +143,19 @@ def with_visuals(spec: SceneSpec, name: str) -> SceneSpec:
     return replace(spec, objects=objects, camera=camera, visuals=preset.visuals).validate()
 
 
+def with_picture(spec: SceneSpec, visuals: str | None, noise_sigma: float | None,
+                 impulse_fraction: float | None) -> SceneSpec:
+    """The scene with the command line's picture settings: a visuals preset, then Gaussian and
+    impulse camera noise over it (None leaves a setting as the scene has it)."""
+    if visuals is not None:
+        spec = with_visuals(spec, visuals)
+    if noise_sigma is not None:
+        spec = spec.with_camera(noise_sigma=noise_sigma)
+    if impulse_fraction is not None:
+        spec = spec.with_camera(impulse_fraction=impulse_fraction)
+    return spec
+
+
 @dataclass(frozen=True)
 class Drift:
     """Brightness gain and contrast factor over time: 1 + a * sin(2 pi t / period + phase)."""
