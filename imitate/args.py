@@ -102,6 +102,19 @@ def add_model_arguments(p: argparse.ArgumentParser, locations_default: int | Non
                    help=f"internal-model cache (default {default_cache_dir()})")
 
 
+def add_engine_arguments(p: argparse.ArgumentParser) -> None:
+    """--workers, --engine and --ray-address: where a subcommand's independent jobs run."""
+    from world.engine import ENGINES
+
+    p.add_argument("--workers", type=config_option("world.engine.EngineConfig", "workers"),
+                   default=1, metavar="W",
+                   help="worker processes (local) or CPUs of a Ray started here (default 1)")
+    p.add_argument("--engine", choices=ENGINES, default="local",
+                   help="local worker processes, or Ray tasks (pip install -e \".[ray]\")")
+    p.add_argument("--ray-address", default=None, metavar="ADDR",
+                   help="a running Ray cluster (host:port, ray://host:port or auto)")
+
+
 def add_perception_arguments(p: argparse.ArgumentParser) -> None:
     """--perception and --weights: which segmentation perception runs."""
     from observe.records import PERCEPTION

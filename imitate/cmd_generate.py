@@ -21,9 +21,9 @@ from typing import TYPE_CHECKING, Any
 from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn
 
-from imitate.args import config_option, int_in
+from imitate.args import add_engine_arguments, config_option, int_in
 from imitate.summary import print_rows, progress_bar
-from world.engine import ENGINES, Engine, EngineConfig
+from world.engine import Engine, EngineConfig
 from world.errors import CorruptFile, ImitateError, SceneError
 from world.files import AtomicFiles, check_writable, environment_failure, write_text_atomic
 from world.generate import MAX_OBJECTS, generate_scene
@@ -91,13 +91,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="also run perception on each episode's frames: the dataset gains the "
                    "perceived positions and behaviours of its objects (observed.xy_px, "
                    "observed.label); an episode's frames are then held in memory")
-    p.add_argument("--workers", type=config_option("world.engine.EngineConfig", "workers"),
-                   default=1, metavar="W",
-                   help="worker processes (local) or CPUs of a Ray started here (default 1)")
-    p.add_argument("--engine", choices=ENGINES, default="local",
-                   help="local worker processes, or Ray tasks (pip install -e \".[ray]\")")
-    p.add_argument("--ray-address", default=None, metavar="ADDR",
-                   help="a running Ray cluster (host:port, ray://host:port or auto)")
+    add_engine_arguments(p)
     p.add_argument("--format", choices=FORMATS, required=True, dest="fmt",
                    help="lerobot: a LeRobotDataset v3.0; rrd: one Rerun recording per seed")
     p.add_argument("--out", type=Path, required=True, metavar="DIR",

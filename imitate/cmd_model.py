@@ -14,9 +14,9 @@ from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsed
 
 from correspond.config import default_cache_dir
 from correspond.presets import PRESETS, layout_of
-from imitate.args import add_model_arguments, config_option, int_in, output_path
+from imitate.args import add_engine_arguments, add_model_arguments, int_in, output_path
 from imitate.summary import print_rows, progress_bar, versioned
-from world.engine import ENGINES, Engine, EngineConfig
+from world.engine import Engine, EngineConfig
 from world.errors import TaskFailed
 from world.files import check_writable, write_json_atomic
 from world.tasks import TASKS
@@ -38,13 +38,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="items in the layout (default 2, a preset sets its own; 3 in demo)")
     p.add_argument("--preset", choices=sorted(PRESETS), default=None,
                    help="a layout family: thesis = the thesis's scale (13,000+ states)")
-    p.add_argument("--workers", type=config_option("world.engine.EngineConfig", "workers"),
-                   default=1, metavar="W",
-                   help="worker processes (local) or CPUs of a Ray started here (default 1)")
-    p.add_argument("--engine", choices=ENGINES, default="local",
-                   help="local worker processes, or Ray tasks (pip install -e \".[ray]\")")
-    p.add_argument("--ray-address", default=None, metavar="ADDR",
-                   help="a running Ray cluster (host:port, ray://host:port or auto)")
+    add_engine_arguments(p)
     p.add_argument("--verify", type=int_in(0, 1_000_000), default=0, metavar="P",
                    help="re-simulate P random (state, action) pairs directly and count "
                    "mismatches with the stored model (default 0)")
