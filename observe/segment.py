@@ -82,6 +82,7 @@ class SegmentConfig:
     noisy_min_segment_frames: int = 7
     rest_radius_sigmas: float = 3.5
     rest_min_frames: int = 8
+    release_look_frames: int = 12
 
     FIELDS: ClassVar[Rules] = {
         "gravity_mps2": Rule(0.0, 50.0, "m/s^2", open_lo=True),
@@ -109,6 +110,8 @@ class SegmentConfig:
         "rest_radius_sigmas": Rule(0.0, 100.0, doc="a noisy track rests while it stays this "
                                    "many noise sigmas from its run's mean"),
         "rest_min_frames": Rule(1, 10_000, doc="the shortest run held at rest"),
+        "release_look_frames": Rule(2, 1000, doc="frames before a noisy carry's end searched "
+                                    "for the release"),
     }
 
     def validate(self) -> SegmentConfig:
@@ -250,10 +253,19 @@ def _frames_since(flags: np.ndarray) -> np.ndarray:
     return t - last
 
 
-def _grasp_offset(hand_xy_m: np.ndarray, hand_step_m: np.ndarray, cfg: SegmentConfig) -> int:
+def _grasp_offset(hand_xy_m: np.ndarray, hand_step_m: np.ndarray, cfg: SegmentConfig,
+                  noisy: bool = False) -> int:
     """Frames from a carried run's first frame to the grasp: the start of the hand's last
-    stationary stretch before it lifts (moves `carry_lift_m` from where the run began)."""
-    moved = np.flatnonzero(np.linalg.norm(hand_xy_m - hand_xy_m[0], axis=-1) > cfg.carry_lift_m)
+    stationary stretch before it lifts (moves `carry_lift_m` from where the run began). On
+    `noisy` tracks the offset test is loose enough that a run can begin while the hand still
+    descends onto the item: there the lift is measured from the lowest point the hand has
+    reached."""
+    origin = np.minimum.accumulate(hand_xy_m[:, 1]) if noisy else None
+    if origin is None:
+        moved = np.linalg.norm(hand_xy_m - hand_xy_m[0], axis=-1) > cfg.carry_lift_m
+    else:
+        moved = hand_xy_m[:, 1] - origin > cfg.carry_lift_m
+    moved = np.flatnonzero(moved)
     lift = int(moved[0]) if moved.size else len(hand_xy_m)
     still = np.flatnonzero(hand_step_m[:lift] < cfg.hand_still_m)
     if not still.size:
@@ -262,9 +274,57 @@ def _grasp_offset(hand_xy_m: np.ndarray, hand_step_m: np.ndarray, cfg: SegmentCo
     return int(moving[-1]) + 1 if moving.size else 0
 
 
-def _carried(p: np.ndarray, fl: Fluents, cfg: SegmentConfig, hand: np.ndarray) -> np.ndarray:
+def release_onset(xy_m: np.ndarray, hand_xy_m: np.ndarray, end: int, gravity_mps2: float,
+                  dt: float, look_frames: int) -> int:
+    """The first frame free of the hand, for a carry that the offset test ends at `end`: the
+    two-regime fit of the object's measured (T, 2) positions over `look_frames` before `end`
+    and half as many after, held at a fixed offset from the hand before the release and in
+    free flight after it (from the hand's last position and velocity), that leaves the least
+    squared error; `end` itself when the frames do not allow a fit. On noisy tracks the
+    offset test needs the object several noise widths away before it ends a carry, so it
+    ends it late; the fit puts the end where the flight began."""
+    t_n = len(xy_m)
+    lo, hi = max(end - look_frames, 2), min(end + look_frames // 2, t_n)
+    if hi - lo < 4 or not np.isfinite(hand_xy_m[lo - 2 : hi]).all():
+        return end
+    obs = xy_m[lo:hi]
+    ok = np.isfinite(obs).all(axis=1)
+    g = np.array([0.0, -gravity_mps2])
+    best, best_err = end, np.inf
+    for r in range(lo + 2, min(end, hi - 2) + 1):
+        pre = slice(0, r - lo)
+        held = obs[pre][ok[pre]] - hand_xy_m[lo:r][ok[pre]]
+        if len(held) < 2:
+            continue
+        offset = held.mean(axis=0)
+        v = (hand_xy_m[r - 1] - hand_xy_m[r - 2]) / dt
+        s = (np.arange(r, hi) - (r - 1))[:, None] * dt
+        flight = hand_xy_m[r - 1] + offset + v * s + 0.5 * g * s * s
+        post = ok[r - lo :]
+        err = (((held - offset) ** 2).sum()
+               + ((obs[r - lo :][post] - flight[post]) ** 2).sum())
+        if err < best_err:
+            best, best_err = r, err
+    return best
+
+
+def _merge_close(runs: list[tuple[int, int]], gap_frames: int) -> list[tuple[int, int]]:
+    """Half-open runs with those less than `gap_frames` apart joined."""
+    out: list[tuple[int, int]] = []
+    for a, b in runs:
+        if out and a - out[-1][1] < gap_frames:
+            out[-1] = (out[-1][0], b)
+        else:
+            out.append((a, b))
+    return out
+
+
+def _carried(p: np.ndarray, fl: Fluents, cfg: SegmentConfig, hand: np.ndarray,
+             noisy: bool = False) -> np.ndarray:
     """(T, K) runs where the hand-object offset holds still within reach and the hand travels
-    (`hand`: the agent's positions, (T, 2) m)."""
+    (`hand`: the agent's positions, (T, 2) m); on `noisy` tracks runs less than
+    `release_look_frames` apart are one carry, and each ends where the measured positions
+    show the flight begin (`release_onset`)."""
     t_n, k_n = p.shape[:2]
     out = np.zeros((t_n, k_n), dtype=bool)
     if fl.agent != "hand" or not np.isfinite(hand).any():
@@ -283,10 +343,18 @@ def _carried(p: np.ndarray, fl: Fluents, cfg: SegmentConfig, hand: np.ndarray) -
     hand_step[1:] = np.linalg.norm(hand[1:] - hand[:-1], axis=-1)
     ok |= binary_closing(ok, np.ones((cfg.carry_gap_frames + 1, 1), dtype=bool)) & clipped
     for k in range(k_n):
-        for a, b in finite_runs(ok[:, k]):
+        runs = finite_runs(ok[:, k])
+        if noisy:  # a carry the offset test breaks for a few frames is still one carry
+            runs = _merge_close(runs, cfg.release_look_frames)
+        for a, b in runs:
             travel = np.linalg.norm(hand[a:b] - hand[a], axis=-1).max()
             if travel > cfg.carry_travel_m:
-                out[a + _grasp_offset(hand[a:b], hand_step[a:b], cfg) : b, k] = True
+                start = a + _grasp_offset(hand[a:b], hand_step[a:b], cfg, noisy)
+                if noisy and b < t_n:
+                    b = max(start + 1, release_onset(fl.raw_xy_m[:, k], hand, b,
+                                                     cfg.gravity_mps2, fl.frame_period_s,
+                                                     cfg.release_look_frames))
+                out[start:b, k] = True
     return out
 
 
@@ -416,7 +484,7 @@ def kinematic_facts(fl: Fluents, config: SegmentConfig | None = None) -> FactArr
     wide[:h], wide[-h:] = wide[h], wide[-h - 1]
     contact &= np.linalg.norm(wide - g, axis=-1) / (dt * dt) > cfg.free_tol_mps2
     own = _impacts(p, fl, cfg)
-    carried = _carried(p, fl, cfg, agent)
+    carried = _carried(p, fl, cfg, agent, noisy=noise_m > 0)
     near_clipped = binary_dilation(fl.partial, np.ones((5, 1), dtype=bool))
     own &= ~carried & ~near_clipped
     impact = own

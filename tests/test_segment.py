@@ -107,3 +107,49 @@ def test_a_noisy_item_at_rest_is_held_still_until_it_moves():
     assert runs[0][0] == 0 and 58 <= runs[0][1] <= 63
     assert all(b <= 63 for _, b in runs)
     assert rest_runs(p, 0.0, 8) == []
+
+
+def _drop(release: int, throw_vx_mps: float = 0.0, sigma_m: float = 0.005, seed: int = 0):
+    """An item held 0.1 m below a hand that comes to rest at 1 m (or swings at
+    `throw_vx_mps`), let go at frame `release`, in free flight after; positions with
+    Gaussian noise of `sigma_m`."""
+    dt, t_n = 1 / 30, 60
+    t = np.arange(t_n)
+    hand = np.stack([throw_vx_mps * t * dt, np.full(t_n, 1.0)], axis=1)
+    item = hand - [0.0, 0.1]
+    s = np.clip(t - (release - 1), 0, None)[:, None] * dt
+    v = np.array([throw_vx_mps, 0.0])
+    free = hand[release - 1] - [0.0, 0.1] + v * s + 0.5 * np.array([0.0, -9.81]) * s * s
+    item = np.where((t >= release)[:, None], free, item)
+    noisy = item + np.random.default_rng(seed).normal(0.0, sigma_m, item.shape)
+    return noisy, hand, dt
+
+
+@pytest.mark.parametrize("throw_vx_mps", [0.0, 1.5])
+def test_a_noisy_release_is_dated_where_the_flight_begins(throw_vx_mps):
+    from observe.segment import release_onset
+
+    for seed in range(5):
+        item, hand, dt = _drop(30, throw_vx_mps, seed=seed)
+        # the offset test ends the carry late on noisy tracks: the fit must date it back
+        assert abs(release_onset(item, hand, 36, 9.81, dt, 12) - 30) <= 1
+    item, hand, dt = _drop(30, throw_vx_mps, sigma_m=0.0)
+    assert release_onset(item, hand, 36, 9.81, dt, 12) == 30
+    # without a hand in the window there is nothing to fit: the end stays
+    hand[20:40] = np.nan
+    assert release_onset(item, hand, 36, 9.81, dt, 12) == 36
+
+
+def test_a_noisy_grasp_is_where_the_descending_hand_stops():
+    from observe.segment import SegmentConfig, _grasp_offset
+
+    # descends 2.4 cm a frame until frame 8, is still from frame 9 (the grasp), lifts
+    y = np.concatenate([1.2 - 0.024 * np.arange(8), np.full(5, 1.2 - 0.024 * 8),
+                        1.2 - 0.024 * 8 + 0.03 * np.arange(1, 15)])
+    hand = np.stack([np.zeros_like(y), y], axis=1)
+    step = np.zeros(len(y))
+    step[1:] = np.linalg.norm(np.diff(hand, axis=0), axis=1)
+    cfg = SegmentConfig()
+    assert _grasp_offset(hand, step, cfg, noisy=True) == 9
+    # measured from the run's first frame, the descent itself reads as the lift
+    assert _grasp_offset(hand, step, cfg, noisy=False) == 0
