@@ -83,6 +83,7 @@ class SegmentConfig:
     rest_radius_sigmas: float = 3.5
     rest_min_frames: int = 8
     release_look_frames: int = 12
+    grasp_rest_radius_m: float = 0.02
 
     FIELDS: ClassVar[Rules] = {
         "gravity_mps2": Rule(0.0, 50.0, "m/s^2", open_lo=True),
@@ -112,6 +113,8 @@ class SegmentConfig:
         "rest_min_frames": Rule(1, 10_000, doc="the shortest run held at rest"),
         "release_look_frames": Rule(2, 1000, doc="frames before a noisy carry's end searched "
                                     "for the release"),
+        "grasp_rest_radius_m": Rule(0.0, 1.0, "m", doc="a noisy item this close to where it "
+                                    "is grasped rests until the grasp"),
     }
 
     def validate(self) -> SegmentConfig:
@@ -358,6 +361,21 @@ def _carried(p: np.ndarray, fl: Fluents, cfg: SegmentConfig, hand: np.ndarray,
     return out
 
 
+def _before_grasp(p: np.ndarray, carried: np.ndarray, radius_m: float) -> np.ndarray:
+    """(T, K) the frames before each carry, back to where the item was last `radius_m` or more
+    from where it was grasped: the hand lifts items from rest, and what moves a noisy item's
+    position as the hand reaches it is the hand covering part of it."""
+    out = np.zeros(carried.shape, dtype=bool)
+    for k in range(carried.shape[1]):
+        for start, _ in finite_runs(carried[:, k]):
+            t = start - 1
+            while (t >= 0 and not carried[t, k]
+                   and np.linalg.norm(p[t, k] - p[start, k]) < radius_m):
+                out[t, k] = True
+                t -= 1
+    return out
+
+
 def _pushed(p: np.ndarray, fl: Fluents, cfg: SegmentConfig, agent: np.ndarray) -> np.ndarray:
     t_n, k_n = p.shape[:2]
     if fl.agent != "pusher" or not np.isfinite(agent).any():
@@ -496,6 +514,9 @@ def kinematic_facts(fl: Fluents, config: SegmentConfig | None = None) -> FactArr
     contact[:-1] &= ~impact[1:]
     contact[:-2] &= ~impact[2:]
     contact |= impact
+    if noise_m > 0:
+        before = _before_grasp(p, carried, cfg.grasp_rest_radius_m)
+        speed, omega = np.where(before, 0.0, speed), np.where(before, 0.0, omega)
     pushed = _pushed(p, fl, cfg, agent)
     bins = _bin_index(fl, p)
     t_n, k_n = speed.shape

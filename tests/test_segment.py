@@ -153,3 +153,17 @@ def test_a_noisy_grasp_is_where_the_descending_hand_stops():
     assert _grasp_offset(hand, step, cfg, noisy=True) == 9
     # measured from the run's first frame, the descent itself reads as the lift
     assert _grasp_offset(hand, step, cfg, noisy=False) == 0
+
+
+def test_a_noisy_item_rests_until_the_hand_grasps_it():
+    from observe.segment import _before_grasp
+
+    # jitter of a few millimetres under the reaching hand, then carried from frame 20; an
+    # item 5 cm away at frame 5 had moved there
+    rng = np.random.default_rng(1)
+    p = np.zeros((30, 1, 2)) + rng.normal(0.0, 0.004, (30, 1, 2))
+    p[:5, 0, 0] += 0.05
+    carried = np.zeros((30, 1), dtype=bool)
+    carried[20:, 0] = True
+    before = _before_grasp(p, carried, 0.02)
+    assert before[5:20, 0].all() and not before[:5, 0].any() and not before[20:, 0].any()
