@@ -372,9 +372,8 @@ def classify(net: SegmenterNet, frames: np.ndarray, batch: int = BATCH_FRAMES) -
             for k in range(1, len(CLASSES)):
                 if k in NOT_OBJECT:
                     torch.maximum(rest, q[:, k], out=rest)
-                better = q[:, k] > best_val
-                best_val = torch.where(better, q[:, k], best_val)
-                best[better] = k
+                best.masked_fill_(q[:, k] > best_val, k)  # the first of tied classes wins
+                torch.maximum(best_val, q[:, k], out=best_val)
             obj[a : a + batch] = _half(torch.maximum(o, m) - rest, *shape[1:])
             marker[a : a + batch] = _half(m - o, *shape[1:])
             classes[a : a + batch] = _half(best, *shape[1:])
