@@ -52,6 +52,9 @@ VERSION = 1
 DEFAULT_WEIGHTS = "segmenter.pt"
 MIN_EPISODES = len(TASKS)
 BATCH_FRAMES = 8  # a batch's activations stay in cache
+# The network's 16-channel convolutions are too small to split across threads: on the 2-core
+# machine two threads took 2.7x the CPU of one and were slower by the clock as well.
+INFERENCE_THREADS = 1
 HUE_BLUR_PX = 5  # box filter before reading an object pixel's hue: noise averages out
 MIXED_REGION_FRAC = 0.3
 # The colour each class is painted with in the canonical rendering; object pixels take the
@@ -357,7 +360,17 @@ def _half(planes: torch.Tensor, h: int, w: int) -> np.ndarray:
 
 def classify(net: SegmenterNet, frames: np.ndarray, batch: int = BATCH_FRAMES) -> Classified:
     """(T, H, W, 3) uint8 frames -> classes and margins at (ceil(H/2), ceil(W/2)); the class
-    reductions run plane by plane at quarter resolution, before the sub-pixel shuffle."""
+    reductions run plane by plane at quarter resolution, before the sub-pixel shuffle. Torch
+    runs on one thread here (`INFERENCE_THREADS`) and the caller's setting is restored."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(INFERENCE_THREADS)
+    try:
+        return _classify(net, frames, batch)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _classify(net: SegmenterNet, frames: np.ndarray, batch: int) -> Classified:
     t_n, h, w, _ = frames.shape
     shape = (t_n, (h + 1) // 2, (w + 1) // 2)
     classes = np.empty(shape, np.uint8)
