@@ -10,7 +10,9 @@ detection nobody claims is first given to an unclaimed track of its colour and s
 At the end, tracks that never moved and were seen only now and then are dropped: static
 shapes that flicker in and out of detection (distractors), not objects; with
 `fragment_size_frac`, so are tracks that much smaller than the largest track (a generated
-scene's items differ in size by at most a factor of 2): specks and torn-off outline pieces.
+scene's items differ in size by at most a factor of 2): specks and torn-off outline pieces;
+and tracks never seen whole (every view of them a piece of a larger blob): items start
+apart and in view, so such a track is a fragment of one.
 
 Objects clipped by the hand are measured by fitting the track's known size to the outline
 points that border the background (not the hand): a circle for balls, a square for blocks.
@@ -382,7 +384,7 @@ class Tracker:
     def finish(self) -> Tracks:
         largest = max((tr.size for tr in self.tracks), default=0.0)
         kept = [tr for tr in self.tracks if not self._phantom(tr)
-                and not 0 < tr.size < self.cfg.fragment_size_frac * largest]
+                and tr.size >= self.cfg.fragment_size_frac * largest]
         t_n, k_n = self.frame, len(kept)
         xy = np.full((t_n, k_n, 2), np.nan)
         angle = np.full((t_n, k_n), np.nan)

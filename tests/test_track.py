@@ -245,6 +245,25 @@ def test_specks_far_smaller_than_the_items_are_not_tracks(episode):
     assert sorted(np.round(tracks.size_px)) == [8, 16]
 
 
+def test_a_track_never_seen_whole_is_not_an_item(episode):
+    """On learned pictures a track whose every view is a piece of a larger blob (never the
+    whole of what was seen there: a fragment) is dropped; classic tracking keeps it."""
+    from dataclasses import replace
+
+    from observe.records import Blob, FrameDetections
+
+    def piece(t):
+        blob = Blob("green", np.zeros((1, 1), np.uint8), np.zeros((1, 1), np.uint8), 0, 0,
+                    np.zeros((1, 1, 2), np.int32), 600.0)
+        return replace(_ball((200.0 + 3.0 * t, 150.0)), blob=blob)
+
+    frames = [FrameDetections((_ball((100.0, 100.0)), piece(t)), None) for t in range(30)]
+    assert track(frames, episode.camera, episode.frame_period_s).n_tracks == 2
+    tracks = track(frames, episode.camera, episode.frame_period_s, config=LEARNED_TRACKING)
+    assert tracks.n_tracks == 1
+    assert np.allclose(tracks.xy_px[:, 0], (100.0, 100.0))
+
+
 def test_an_item_hidden_in_the_hand_is_reported_moving_with_it(episode):
     """On learned pictures an item carried out of sight has its track follow the hand
     (clipped) instead of leaving a gap, and pick up its detections again when it shows."""
