@@ -52,8 +52,8 @@ VERSION = 1
 DEFAULT_WEIGHTS = "segmenter.pt"
 MIN_EPISODES = len(TASKS)
 BATCH_FRAMES = 8  # a batch's activations stay in cache
-# The network's 16-channel convolutions are too small to split across threads: on the 2-core
-# machine two threads took 2.7x the CPU of one and were slower by the clock as well.
+# The network's 16-channel convolutions are too small to split across threads: a second
+# thread costs more CPU than it saves, and wall time too where other jobs share the cores.
 INFERENCE_THREADS = 1
 HUE_BLUR_PX = 5  # box filter before reading an object pixel's hue: noise averages out
 MIXED_REGION_FRAC = 0.3

@@ -10,7 +10,9 @@ kinematics alone, and labels every frame with the same `label_of`:
   approach speed along the kink's normal exceeds `IMPACT_SPEED_MPS`.
 - carried: the hand stays within reach and the hand-to-object offset holds still (looser while
   the hand clips the object), over a run in which the hand travels; the run starts where the
-  hand last came to rest before lifting (a grasp needs a still hand).
+  hand last came to rest before lifting (a grasp needs a still hand). On noisy tracks the
+  lift counts from the hand's lowest point, the item rests until the grasp, and the run ends
+  at the release a two-regime fit finds (held by the hand, then in free flight).
 - pushed: the object touches the pusher's known body outline.
 - falling / bouncing: the truth's state machine (bouncing from an impact until the object has
   been in contact with |vy| < `SETTLE_VY_MPS` for `SETTLE_FRAMES`); falling needs speed above
