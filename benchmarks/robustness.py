@@ -101,10 +101,11 @@ def sweep(points: list[Point], perceptions: list[str], seeds: list[int], objects
                     rows[p].append(scene_row(task, seed, *observe_and_score(episode, p)))
         entry = {"label": point.label, "sigma": point.sigma, "visuals": point.visuals,
                  **{p: pooled(r) for p, r in rows.items()}}
-        out["points"].append(entry)
         log(json.dumps({k: v if not isinstance(v, dict) else
                         {m: round(x, 3) for m, x in v.items() if m in METRICS}
                         for k, v in entry.items()}))
+        entry["scenes"] = rows  # per scene, so runs over seed chunks can be pooled later
+        out["points"].append(entry)
     return out
 
 
