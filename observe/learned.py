@@ -52,6 +52,9 @@ VERSION = 1
 DEFAULT_WEIGHTS = "segmenter.pt"
 MIN_EPISODES = len(TASKS)
 BATCH_FRAMES = 8  # a batch's activations stay in cache
+# The network's 16-channel convolutions are too small to split across threads: a second
+# thread costs more CPU than it saves, and wall time too where other jobs share the cores.
+INFERENCE_THREADS = 1
 HUE_BLUR_PX = 5  # box filter before reading an object pixel's hue: noise averages out
 MIXED_REGION_FRAC = 0.3
 # The colour each class is painted with in the canonical rendering; object pixels take the
@@ -357,7 +360,17 @@ def _half(planes: torch.Tensor, h: int, w: int) -> np.ndarray:
 
 def classify(net: SegmenterNet, frames: np.ndarray, batch: int = BATCH_FRAMES) -> Classified:
     """(T, H, W, 3) uint8 frames -> classes and margins at (ceil(H/2), ceil(W/2)); the class
-    reductions run plane by plane at quarter resolution, before the sub-pixel shuffle."""
+    reductions run plane by plane at quarter resolution, before the sub-pixel shuffle. Torch
+    runs on one thread here (`INFERENCE_THREADS`) and the caller's setting is restored."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(INFERENCE_THREADS)
+    try:
+        return _classify(net, frames, batch)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _classify(net: SegmenterNet, frames: np.ndarray, batch: int) -> Classified:
     t_n, h, w, _ = frames.shape
     shape = (t_n, (h + 1) // 2, (w + 1) // 2)
     classes = np.empty(shape, np.uint8)
@@ -372,9 +385,8 @@ def classify(net: SegmenterNet, frames: np.ndarray, batch: int = BATCH_FRAMES) -
             for k in range(1, len(CLASSES)):
                 if k in NOT_OBJECT:
                     torch.maximum(rest, q[:, k], out=rest)
-                better = q[:, k] > best_val
-                best_val = torch.where(better, q[:, k], best_val)
-                best[better] = k
+                best.masked_fill_(q[:, k] > best_val, k)  # the first of tied classes wins
+                torch.maximum(best_val, q[:, k], out=best_val)
             obj[a : a + batch] = _half(torch.maximum(o, m) - rest, *shape[1:])
             marker[a : a + batch] = _half(m - o, *shape[1:])
             classes[a : a + batch] = _half(best, *shape[1:])
