@@ -12,6 +12,13 @@ from behaviours.run import BehaviourOutcome
 from behaviours.training import LearnedBehaviour
 
 BEHAVIOUR_KINDS = ("moves_item", "moves_cart", "starts_at_end")
+GENERIC_JUDGEMENT = (
+    "observed end state, as D maps it: an unseen instance is reached when, run closed loop in "
+    "the physics, the settled items (snapped to the internal model's places) read as the items "
+    "of the instance's end state, the internal state D maps the observed slice after the "
+    "behaviour to (its best STOP state within max_steps); the cart is left out, being only the "
+    "means. The policy's own STOP state in the internal model is not judged "
+    "(generic_unseen_optimal says how often it is that end state)")
 
 
 def fraction(flags: list[bool]) -> float | None:
@@ -94,6 +101,7 @@ def behaviours_report(outcome: BehaviourOutcome, wall_s: float) -> dict[str, Any
         "moving_success": fraction(moving),
         "kinds": kind_counts(outcome.learned),
         "generic_unseen_success": fraction(tested),
+        "generic_unseen_judged_by": GENERIC_JUDGEMENT,
         "generic_unseen_layouts": len(tested),
         "generic_unseen_instance_success": fraction(generic_instances),
         "generic_unseen_optimal": fraction([a.optimal for g in outcome.generic

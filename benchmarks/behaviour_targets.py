@@ -14,6 +14,7 @@ its 30 iterations counts what it spent there, a lower bound on its cost; `librar
 has every layout. Read beside them: changing_* (instances whose end differs from their start),
 moving_* (those whose end moves an item, the only ones a STOP cannot reach) and
 generic_unseen_optimal (how often a generic policy stops in the instance's best state);
+generic_unseen_judged_by says what a generic attempt is judged against;
 `generic_unseen` lists every generic attempt, and `library.trained_on` counts each policy's
 training instances and those among them that move an item (a policy meets few of those).
 """
@@ -52,9 +53,9 @@ def main() -> None:
     report = behaviours_report(outcome, time.perf_counter() - start)
     keys = ("demos", "behaviour_instances", "behaviour_success", "behaviour_optimal",
             "changing_instances", "changing_success", "moving_instances", "moving_success",
-            "generic_unseen_success", "generic_unseen_layouts", "generic_unseen_instance_success",
-            "generic_unseen_optimal", "generic_unseen_moving_instances",
-            "generic_unseen_moving_success", "generic_unseen",
+            "generic_unseen_success", "generic_unseen_judged_by", "generic_unseen_layouts",
+            "generic_unseen_instance_success", "generic_unseen_optimal",
+            "generic_unseen_moving_instances", "generic_unseen_moving_success", "generic_unseen",
             "library_speedup", "library_iteration_speedup", "library", "per_behaviour", "wall_s")
     print(json.dumps({k: report[k] for k in keys}, indent=2))
 

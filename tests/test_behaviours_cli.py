@@ -8,6 +8,7 @@ from pathlib import Path
 from rerun.chunk import RrdReader
 
 from behaviours.log import CURVES_PATH, LIBRARY_PATH, Q_PATH, ROLLOUTS_PATH, SPEEDUP_PATH
+from behaviours.report import GENERIC_JUDGEMENT
 from imitate.cli import main
 
 RERUN = str(Path(sys.executable).with_name("rerun"))
@@ -43,6 +44,8 @@ def test_tiny_run_writes_verified_recording_and_report(tmp_path):
     for key in ("behaviour_success", "generic_unseen_success", "library_speedup",
                 "library_iteration_speedup", "per_behaviour", "behaviours"):
         assert key in data
+    assert data["generic_unseen_judged_by"] == GENERIC_JUDGEMENT
+    assert data["generic_unseen_judged_by"].startswith("observed end state")
     (new,) = data["library"]["new_layouts"]
     assert new["nodes_without"] > 0 and new["nodes_with"] > 0
     assert data["library_speedup"] == new["nodes_without"] / new["nodes_with"]
