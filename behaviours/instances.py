@@ -5,7 +5,10 @@ For object k, every change of its state between slices j and j + 1 is an instanc
 behaviour it leaves slice j with). The start internal state is the A* state mapping under D at
 slice j (the last path node at j); stopping in s pays -D(s, j + 1), and less than any such value
 if another item has left its place (a behaviour is one object's). The end internal state is the
-best STOP state: max over s within `max_steps` of the start of that reward - step_cost * steps.
+best STOP state: max over s within `max_steps` of the start of that reward - step_cost * steps,
+over the states reached without another item leaving its place on the way (a path that moves
+another item and happens to put it back is not that object's behaviour, and a performer, which
+codes every such state as spoiled, could not follow it).
 """
 
 from __future__ import annotations
@@ -58,8 +61,9 @@ def mapped_states(model: InternalModel, cost: np.ndarray) -> np.ndarray:
 
 
 def best_stop(successors: np.ndarray, start: int, stop_reward: np.ndarray,
-              config: SarsaConfig) -> int:
-    """The state maximising stop_reward - step_cost * depth within max_steps (BFS)."""
+              config: SarsaConfig, allowed: np.ndarray | None = None) -> int:
+    """The state maximising stop_reward - step_cost * depth within max_steps (BFS), through
+    the `allowed` states only (a (S,) bool mask; every state if None)."""
     depth = {start: 0}
     queue = deque([start])
     while queue:
@@ -67,7 +71,7 @@ def best_stop(successors: np.ndarray, start: int, stop_reward: np.ndarray,
         if depth[s] == config.max_steps:
             continue
         for t in successors[s].tolist():
-            if t not in depth:
+            if t not in depth and (allowed is None or allowed[t]):
                 depth[t] = depth[s] + 1
                 queue.append(t)
     return max(depth, key=lambda s: (stop_reward[s] - config.step_cost * depth[s], -depth[s]))
@@ -119,7 +123,9 @@ def behaviour_instances(k: int, layout: Layout, cost: np.ndarray,
                 continue
             start = int(mapping[j])
             stop_reward = own_stop_reward(model, start, item, cost[:, j + 1])
-            end = best_stop(model.successors, start, stop_reward, config)
+            own = np.zeros(model.n_states, dtype=bool)
+            own[own_states(model, start, item)] = True
+            end = best_stop(model.successors, start, stop_reward, config, own)
             out.append(BehaviourInstance(
                 layout=k, item=item, shape=layout.spec.objects[item].shape,
                 label=Behaviour(code).name, start_slice=j, start=start, end=end,

@@ -16,9 +16,10 @@ GENERIC_JUDGEMENT = (
     "observed end state, as D maps it: an unseen instance is reached when, run closed loop in "
     "the physics, the settled items (snapped to the internal model's places) read as the items "
     "of the instance's end state, the internal state D maps the observed slice after the "
-    "behaviour to (its best STOP state within max_steps); the cart is left out, being only the "
-    "means. The policy's own STOP state in the internal model is not judged "
-    "(generic_unseen_optimal says how often it is that end state)")
+    "behaviour to (its best STOP state within max_steps, reached without another item leaving "
+    "its place); the cart is left out, being only the means. The policy's own STOP state in "
+    "the internal model is not judged (generic_unseen_optimal says how often it is that end "
+    "state)")
 
 
 def fraction(flags: list[bool]) -> float | None:

@@ -34,6 +34,7 @@ from behaviours.evaluation import (
 from behaviours.instances import (
     BehaviourInstance,
     behaviour_instances,
+    best_stop,
     items_stop_reward,
     own_states,
     own_stop_reward,
@@ -75,6 +76,15 @@ def test_moving_another_item_pays_less_than_any_own_state():
     reward = own_stop_reward(model, 0, 0, cost)
     assert reward[:3].tolist() == [-0.5, -0.4, -0.1]
     assert reward[3] < reward[:3].min() and reward[4] < reward[:3].min()
+
+
+def test_the_best_stop_is_searched_through_the_allowed_states_only():
+    successors = np.array([[1], [2], [3], [3]])  # a chain 0 -> 1 -> 2 -> 3
+    stop_reward = np.array([-1.0, -0.5, -0.9, 0.0])
+    config = SarsaConfig(step_cost=0.01, max_steps=5)
+    assert best_stop(successors, 0, stop_reward, config) == 3
+    allowed = np.array([True, True, False, True])  # 3 lies beyond a disallowed state
+    assert best_stop(successors, 0, stop_reward, config, allowed) == 1
 
 
 def test_exploring_starts_train_where_the_demonstration_did_not_start():
