@@ -40,9 +40,10 @@ PRESETS = {
     "thesis": Preset(
         name="thesis",
         n_objects=4,
-        n_locations=56,
-        settings=LayoutSettings(arena_width_m=9.0, n_bins=2, bins_at_walls=True,
-                                size_m=(0.09, 0.11), pusher_fraction=0.5, items_within_m=2.0),
+        n_locations=60,
+        settings=LayoutSettings(arena_width_m=10.5, n_bins=2, bins_at_walls=True,
+                                size_m=(0.09, 0.11), pusher_fraction=0.5,
+                                items_at_m=(-0.8, 0.8, -1.1, 1.1), shape="block"),
         max_states=100_000,
         layer_heuristic=True,
     ),

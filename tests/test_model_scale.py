@@ -29,7 +29,7 @@ from correspond.presets import PRESETS, layout_of
 from imitate.cli import main
 from world.controllers import pusher_push
 from world.engine import Engine, EngineConfig
-from world.errors import ImitateError
+from world.errors import ImitateError, SceneError
 from world.generate import generate_scene
 from world.physics import Physics
 from world.spec import BinSpec, ObjectSpec, PusherSpec, SceneSpec
@@ -172,6 +172,26 @@ def test_the_thesis_preset_fits_its_grid_for_many_seeds():
         assert len(spec.objects) == preset.n_objects
         cart = spec.pusher.x_m
         assert sum(o.x_m < cart for o in spec.objects) == preset.n_objects // 2
+
+
+def test_the_thesis_preset_places_its_blocks_at_fixed_offsets_and_seeds_draw_the_rest():
+    settings = PRESETS["thesis"].settings
+    specs = [layout_of("clean", seed, "thesis", None, None)[0] for seed in range(5)]
+    for spec in specs:
+        offsets = tuple(round(o.x_m - spec.pusher.x_m, 3) for o in spec.objects)
+        assert offsets == settings.items_at_m
+        assert {o.shape for o in spec.objects} == {settings.shape}
+    drawn = {tuple((o.colour, o.size_m, o.mass_kg, o.friction) for o in s.objects) for s in specs}
+    assert len(drawn) == len(specs)
+
+
+def test_fixed_offsets_must_name_every_item_and_leave_the_cart_room():
+    settings = replace(PRESETS["thesis"].settings, items_at_m=(-1.0, 1.0))
+    with pytest.raises(SceneError, match="places 2 items at fixed offsets"):
+        generate_scene("clean", 0, 3, for_pusher=True, settings=settings)
+    under_the_cart = replace(settings, items_at_m=(-1.0, 0.2))
+    with pytest.raises(SceneError, match="could not place 2 objects"):
+        generate_scene("clean", 0, 2, for_pusher=True, settings=under_the_cart)
 
 
 def run_model(tmp_path: Path, *args: str) -> tuple[int, dict]:

@@ -32,7 +32,9 @@ class LayoutSettings:
     """What the generator draws layouts from, beyond (task, seed, items); the defaults give the
     standard layouts. `bins_at_walls` puts the bins as far out as the floor allows;
     `pusher_fraction` parks the pusher at that fraction of the arena's width, with
-    `items_within_m` the items drawn within that distance of it, half on each side."""
+    `items_within_m` the items drawn within that distance of it, half on each side, or
+    `items_at_m` item k at that offset from it (only the items' sizes, colours, masses and
+    surfaces drawn)."""
 
     arena_width_m: float = 4.0
     n_bins: int | None = None  # None: by task
@@ -40,6 +42,8 @@ class LayoutSettings:
     size_m: tuple[float, float] | None = None  # item sizes; None: by how crowded
     pusher_fraction: float | None = None
     items_within_m: float | None = None
+    items_at_m: tuple[float, ...] | None = None
+    shape: str | None = None  # every item's shape; None: drawn
 
 
 STANDARD_LAYOUT = LayoutSettings()
@@ -56,6 +60,9 @@ def generate_scene(
     `for_pusher` keeps only layouts the pusher's body can solve, as the task judges them
     (`Task.pusher_blocker`), drawing again until one is; nothing is changed to make a layout
     solvable. If no draw is, the error says why the last one was not."""
+    if settings.items_at_m is not None and len(settings.items_at_m) != n_objects:
+        raise SceneError(f"n_objects={n_objects} but the layout places {len(settings.items_at_m)} "
+                         "items at fixed offsets; use that many")
     if for_pusher and n_objects > 6:
         raise SceneError(f"n_objects={n_objects} leaves no room for the pusher; use at most 6")
     rules = task_named(task)
@@ -115,7 +122,7 @@ def _try_layout(
         taken.append((px - pusher.width_m / 2 - GAP_M, px + pusher.width_m / 2 + GAP_M))
     objects = []
     for k in range(n):
-        shape = str(rng.choice(("ball", "block")))
+        shape = settings.shape or str(rng.choice(("ball", "block")))
         colour = str(rng.choice(task.item_colours(bin_colours)))
         size = float(rng.uniform(size_lo, size_hi))
         half = size / 2 * (1.0 if shape == "ball" else np.sqrt(2))
@@ -123,12 +130,17 @@ def _try_layout(
         if settings.items_within_m is not None:  # half the items on each side of the pusher
             x_lo, x_hi = (max(x_lo, px - settings.items_within_m), px) if k % 2 == 0 else (
                 px, min(x_hi, px + settings.items_within_m))
-        for _ in range(100):
-            x = float(rng.uniform(x_lo, x_hi))
-            if all(x + half + GAP_M < a or x - half - GAP_M > b for a, b in taken):
-                break
+        if settings.items_at_m is not None:
+            x = px + settings.items_at_m[k]
+            if not _clear(x, half, taken):
+                return None
         else:
-            return None
+            for _ in range(100):
+                x = float(rng.uniform(x_lo, x_hi))
+                if _clear(x, half, taken):
+                    break
+            else:
+                return None
         taken.append((x - half, x + half))
         objects.append(
             ObjectSpec(
@@ -159,3 +171,8 @@ def _try_layout(
         camera=CameraConfig(  # square pixels: the image as wide as the arena, per metre
             width_px=round(camera.width_px * arena.width_m / ArenaSpec().width_m)),
     )
+
+
+def _clear(x_m: float, half_m: float, taken: list[tuple[float, float]]) -> bool:
+    """Whether an item of that half-width at x keeps GAP_M from every taken interval."""
+    return all(x_m + half_m + GAP_M < a or x_m - half_m - GAP_M > b for a, b in taken)
