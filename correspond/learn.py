@@ -34,7 +34,7 @@ import torch
 from correspond.config import LearnConfig
 from correspond.distance import DistanceNet, HandDistance
 from correspond.execute import execute_policy
-from correspond.features import FeatureSet, feature_set
+from correspond.features import FeatureSet, feature_set, pair_features
 from correspond.internal_model import InternalModel
 from correspond.search import (
     Proposals,
@@ -122,11 +122,13 @@ class Learner:
                                                 render=False)[1]
         return self._rewards[key]
 
-    def search(self, k: int, noisy: bool, guided: bool = True) -> SearchResult:
+    def search(self, k: int, noisy: bool, guided: bool = True,
+               cost: np.ndarray | None = None) -> SearchResult:
         """A* under D (plus noise if `noisy`), led by the demonstration's proposals if it has
-        them and `guided`, and by the layer-minimum heuristic if the config asks for it."""
+        them and `guided`, and by the layer-minimum heuristic if the config asks for it;
+        `cost` is D's matrix for demonstration k if the caller has it (it is not changed)."""
         d = self.demos[k]
-        cost = self.cost_matrix(d.features)
+        cost = self.cost_matrix(d.features) if cost is None else cost
         if noisy:
             sigma = self.config.exploration_sigma * float(cost.std() + 1e-6)
             cost = np.maximum(cost + self.rng.normal(0.0, sigma, size=cost.shape), 0.0)
@@ -135,8 +137,9 @@ class Learner:
                      proposals=d.proposals if guided else None)
 
     def step(self, iteration: int, guided: bool = True) -> IterationRecord:
-        current = tuple(self.search(k, False, guided) for k in range(len(self.demos)))
-        new = tuple(self.search(k, True, guided) for k in range(len(self.demos)))
+        costs = [self.cost_matrix(d.features) for d in self.demos]  # D is the same for both
+        current = tuple(self.search(k, False, guided, costs[k]) for k in range(len(self.demos)))
+        new = tuple(self.search(k, True, guided, costs[k]) for k in range(len(self.demos)))
         r_cur = np.array([self.reward(k, r) for k, r in enumerate(current)])
         r_new = np.array([self.reward(k, r) for k, r in enumerate(new)])
         self.update(current, new, r_cur, r_new)
@@ -208,14 +211,13 @@ class Learner:
             weight = np.zeros(len(g))
             for grp in np.unique(g):
                 weight[g == grp] = 1.0 / (g == grp).sum()
-            batches.append((k, s, j, torch.as_tensor(t, dtype=torch.float32),
+            x = torch.as_tensor(pair_features(self.demos[k].features, s, j,
+                                              self.net.differences), dtype=torch.float32)
+            batches.append((x, torch.as_tensor(t, dtype=torch.float32),
                             torch.as_tensor(weight, dtype=torch.float32)))
-        for _ in range(self.config.train_steps):
+        for _ in range(self.config.train_steps):  # the pairs' features computed once, above
             self.optimiser.zero_grad()
-            loss = sum(
-                (wt * (self.net.pairs(self.demos[k].features, s, j) - t) ** 2).sum()
-                for k, s, j, t, wt in batches
-            )
+            loss = sum((wt * (self.net(x) - t) ** 2).sum() for x, t, wt in batches)
             loss.backward()
             self.optimiser.step()
 
