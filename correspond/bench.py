@@ -92,7 +92,8 @@ THESIS_LEARNING = LearnConfig(layer_heuristic=PRESETS["thesis"].layer_heuristic)
 def astar_thesis_seconds(quick: bool) -> float:
     """Seconds for one A* under an untrained D over the thesis-scale model of a real layout
     against its observed demonstration, as the preset's learning runs it (led by the
-    layer-minimum heuristic; D, its matrix and the heuristic's table are not timed)."""
+    layer-minimum heuristic; D, its matrix, the heuristic's table and the model's edges are not
+    timed)."""
     layout = thesis_layout(quick)
     torch.set_num_threads(1)
     demo = layout.as_demonstration()
@@ -100,8 +101,9 @@ def astar_thesis_seconds(quick: bool) -> float:
                   torch.Generator().manual_seed(0)).net
     cost = net.matrix(demo.features)
     heuristic = layer_min_heuristic(cost) if THESIS_LEARNING.layer_heuristic else None
+    edges = demo.model.edges  # built once per model, as learning keeps it
     start = time.perf_counter()
-    astar(demo.model.successors, cost, demo.model.start, heuristic=heuristic)
+    astar(demo.model.successors, cost, demo.model.start, heuristic=heuristic, edges=edges)
     return time.perf_counter() - start
 
 

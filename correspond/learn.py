@@ -134,7 +134,7 @@ class Learner:
             cost = np.maximum(cost + self.rng.normal(0.0, sigma, size=cost.shape), 0.0)
         heuristic = layer_min_heuristic(cost) if self.config.layer_heuristic else None
         return astar(d.model.successors, cost, d.model.start, heuristic=heuristic,
-                     proposals=d.proposals if guided else None)
+                     proposals=d.proposals if guided else None, edges=d.model.edges)
 
     def step(self, iteration: int, guided: bool = True) -> IterationRecord:
         costs = [self.cost_matrix(d.features) for d in self.demos]  # D is the same for both
@@ -244,7 +244,8 @@ class Learner:
         cost = self.cost_matrix(d.features)
         augmented = loss_augmented_cost(cost, reference.path, self.config.margin)
         heuristic = layer_min_heuristic(augmented) if self.config.layer_heuristic else None
-        worst = astar(d.model.successors, augmented, d.model.start, heuristic=heuristic)
+        worst = astar(d.model.successors, augmented, d.model.start, heuristic=heuristic,
+                      edges=d.model.edges)
         ref = np.array(reference.path)
         return worst, float(cost[ref[:, 0], ref[:, 1]].sum()) - worst.cost
 

@@ -234,11 +234,12 @@ def run_policy(learner: Learner, layout: Layout, keep_episode: bool = True,
     cost = learner.cost_matrix(demo.features)
     heuristic = layer_min_heuristic(cost) if learner.config.layer_heuristic else None
     model = demo.model
-    result = astar(model.successors, cost, model.start, heuristic=heuristic)
+    result = astar(model.successors, cost, model.start, heuristic=heuristic, edges=model.edges)
     if learner.config.closed_loop if closed_loop is None else closed_loop:
         run = execute_replanning(
             layout.spec, model, result,
-            lambda s, j: astar(model.successors, cost, s, heuristic=heuristic, start_index=j),
+            lambda s, j: astar(model.successors, cost, s, heuristic=heuristic, start_index=j,
+                               edges=model.edges),
             layout.seed, render=keep_episode)
         return Execution(layout.seed, run.actions, run.episode if keep_episode else None,
                          run.reward, run.replans)

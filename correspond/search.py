@@ -83,6 +83,7 @@ def astar(
     proposals: Proposals | None = None,
     guidance: float = 0.9,
     start_index: int = 0,
+    edges: Sequence[Sequence[tuple[int, int]]] | None = None,
 ) -> SearchResult:
     """Search from (start, start_index) to any (s, J - 1); a path costs (sum of D, robot
     actions), compared in that order.
@@ -90,6 +91,8 @@ def astar(
     successors: (S, A) int array, successors[s, a] = s' or -1 where action a does not apply.
     cost: (S, J) array of D(s, j) >= 0.
     guidance: in [0, 1), how much cheaper a proposed move is.
+    edges: `successor_edges(successors)` if the caller keeps it (`InternalModel.edges`), so
+    that searches of one model do not rebuild it.
     """
     n_states, n_obs = cost.shape
     if successors.shape[0] != n_states:
@@ -111,8 +114,11 @@ def astar(
                          "cost a tenth of D")
     h = heuristic
     keep = 1.0 - guidance
-    edges = [[(a, t) for a, t in moves if t != s]  # self-loops dropped: STAY is the no-op
-             for s, moves in enumerate(distinct_successors(successors))]
+    if edges is None:
+        edges = successor_edges(successors)
+    elif len(edges) != n_states:
+        raise ValueError(f"edges has {len(edges)} states but cost has {n_states}; both must "
+                         "describe the same internal model")
     d = cost.ravel().tolist()
     n_nodes = n_states * n_obs
     best = [float("inf")] * n_nodes
@@ -199,6 +205,13 @@ def loss_augmented_cost(cost: np.ndarray, reference: Sequence[tuple[int, int]],
     for s, j in reference:
         loss[s, j] = 0.0
     return np.maximum(cost - loss, 0.0)
+
+
+def successor_edges(successors: np.ndarray) -> list[list[tuple[int, int]]]:
+    """Per state, its distinct successors other than itself with the first action reaching each,
+    (a, t) in action order: the moves A* expands (self-loops dropped: STAY is the no-op)."""
+    return [[(a, t) for a, t in moves if t != s]
+            for s, moves in enumerate(distinct_successors(successors))]
 
 
 def distinct_successors(successors: np.ndarray) -> list[list[tuple[int, int]]]:
