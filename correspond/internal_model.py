@@ -20,8 +20,8 @@ Exploration goes breadth-first one level at a time, each level's new simulations
 on the engine in force (`world.engine`), so the model does not depend on the number of
 workers. Reuse pays most where the state is a product of independent parts: a 3-item
 standard layout simulates about half of its (state, action) pairs, the `thesis` preset's
-seed-0 model (36,892 states, 60 actions) 1 in 41 of them (54,182 simulations, about 560 CPU
-seconds on the shared machine; figures in docs/results.md).
+seed-0 model (18,604 states, 64 actions) 1 in 17 of them (68,848 simulations, 864 CPU seconds
+on the shared machine; figures in docs/results.md).
 """
 
 from __future__ import annotations
