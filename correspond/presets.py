@@ -1,21 +1,22 @@
 """Layout families for the pusher: generator settings plus the internal model's grid.
 
-`thesis` is the thesis's scale, internal models of 13,000+ reachable states. The pusher cannot
-pass an item on the floor, and a block moves only while the cart pushes it (it stops within
-millimetres of where the cart does): the blocks on one side form a chain whose configurations
-follow from where its innermost block lies, so a side has about as many configurations as
-locations between the cart and its pit, whatever its items. What multiplies is independence:
-the configurations left of the cart times those right of it times where the cart stands
-between them, about the cube of a side's length in locations. So the family parks the cart in
-the middle of a 10.5 m arena with the bins at the walls, puts two blocks on each side at fixed
-offsets from it (0.8 and 1.1 m) and uses 60 locations (the most the config allows), every side
-about 25 locations long; a seed draws only the blocks' colours, sizes, masses and surfaces,
-which move the grid and the pits' edges by a few centimetres, so every seed's count is about
-the same. Items drawn anywhere within 2 m of the cart, balls among them (a ball rolls on
-after a push, as far as its draw lets it), gave seed 0 11,797 states on 52 locations and
-36,892 on 56, and seed 1's build had not finished at 2.4 times seed 0's work
-(`docs/results.md` has the per-seed tables). Its learning leads A* by the layer-minimum
-heuristic: with h = 0 an untrained D settles nearly every node of so large a model.
+`thesis` is the thesis's scale, aiming at 13,000+ reachable states for every seed. The pusher
+cannot pass an item on the floor, and a block moves only while the cart pushes it (it stops
+within millimetres of where the cart does): the blocks on one side form a chain whose
+configurations follow from where its innermost block lies, so a side has about as many
+configurations as locations between the cart and its pit, whatever its items. What multiplies
+is independence: the configurations left of the cart times those right of it times where the
+cart stands between them, about the cube of a side's length in locations. So the family parks
+the cart in the middle of a 10.5 m arena with the bins at the walls, puts two blocks on each
+side at fixed offsets from it (0.8 and 1.1 m) and uses 60 locations (the most the config
+allows), every side about 25 locations long; a seed draws only the blocks' colours, sizes,
+masses and surfaces, which move the grid and the pits' edges by a few centimetres, so the
+count should vary little from seed to seed (measured on the seeds `docs/results.md` lists, not
+on all). Items drawn anywhere within 2 m of the cart, balls among them (a ball rolls on after
+a push, as far as its draw lets it), gave seed 0 11,797 states on 52 locations and 36,892 on
+56, and seed 1's build had not finished at 2.4 times seed 0's work. Its learning leads A* by
+the layer-minimum heuristic: with h = 0 an untrained D settles nearly every node of so large
+a model.
 """
 
 from __future__ import annotations
