@@ -185,6 +185,19 @@ def test_the_thesis_preset_places_its_blocks_at_fixed_offsets_and_seeds_draw_the
     assert len(drawn) == len(specs)
 
 
+def test_every_thesis_seed_starts_its_blocks_on_the_same_grid_places():
+    """What keeps the preset's count steady across seeds: the same start places and the same
+    places clear of the pits (the cart on one of the two middle locations)."""
+    seen = set()
+    for seed in range(10):
+        spec, config = layout_of("clean", seed, "thesis", None, None)
+        sim = Simulator(spec, floor_locations(spec, config.n_locations))
+        cart, *places = sim.snap(Physics(spec, "pusher"))
+        seen.add((tuple(places), tuple(sim.item_ok.tolist())))
+        assert cart in (config.n_locations // 2 - 1, config.n_locations // 2)
+    assert len(seen) == 1
+
+
 def test_fixed_offsets_must_name_every_item_and_leave_the_cart_room():
     settings = replace(PRESETS["thesis"].settings, items_at_m=(-1.0, 1.0))
     with pytest.raises(SceneError, match="places 2 items at fixed offsets"):
