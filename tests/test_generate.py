@@ -104,8 +104,9 @@ def test_seeds_whose_files_went_are_made_again(one_worker: Path, tmp_path: Path,
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
 def test_resume_after_an_interrupt(sig: signal.Signals, one_worker: Path, tmp_path: Path):
     root = tmp_path / "killed"
-    # More seeds than `one_worker`'s, so the signal lands while episodes are still being made
-    # (on a fast machine three 1-item episodes are done within the half second below).
+    # More seeds than `one_worker`'s, and the signal sent as soon as the first episode lands, so
+    # it lands while episodes are still being written and made (on a quiet machine the last
+    # eight 1-item episodes took under two seconds, and a half-second wait let them finish).
     longer = [a if a != "0:3" else "0:12" for a in ARGS]
     cmd = [sys.executable, "-m", "imitate.cli", *longer, "--out", str(root), "--workers", "2"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
@@ -114,7 +115,6 @@ def test_resume_after_an_interrupt(sig: signal.Signals, one_worker: Path, tmp_pa
     deadline = time.monotonic() + 300
     while not first.exists() and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.05)
-    time.sleep(0.5)  # into the second episode's writing
     os.killpg(proc.pid, sig)  # the command and its workers, as a terminal's Ctrl-C does
     _, err = proc.communicate()
     if sig == signal.SIGINT:
