@@ -101,6 +101,13 @@ def test_seeds_whose_files_went_are_made_again(one_worker: Path, tmp_path: Path,
     assert code == 2 and "line 4 is not a manifest row" in err
 
 
+def _ctrl_c_as_in_a_terminal() -> None:
+    """The child takes SIGINT as a terminal's Ctrl-C, even if this test process was left
+    ignoring it (an ignored signal stays ignored across exec, and Python then installs no
+    KeyboardInterrupt handler)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
 def test_resume_after_an_interrupt(sig: signal.Signals, one_worker: Path, tmp_path: Path):
     root = tmp_path / "killed"
@@ -110,7 +117,7 @@ def test_resume_after_an_interrupt(sig: signal.Signals, one_worker: Path, tmp_pa
     longer = [a if a != "0:3" else "0:12" for a in ARGS]
     cmd = [sys.executable, "-m", "imitate.cli", *longer, "--out", str(root), "--workers", "2"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=_ctrl_c_as_in_a_terminal)
     first = root / "meta/episodes/chunk-000/file-000.parquet"
     deadline = time.monotonic() + 300
     while not first.exists() and proc.poll() is None and time.monotonic() < deadline:
