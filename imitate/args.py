@@ -115,6 +115,26 @@ def add_engine_arguments(p: argparse.ArgumentParser) -> None:
                    help="a running Ray cluster (host:port, ray://host:port or auto)")
 
 
+def add_picture_arguments(p: argparse.ArgumentParser) -> None:
+    """--visuals, --noise and --impulse: what the camera's pictures look like (applied by
+    `world.visuals.with_picture`)."""
+    from world.spec import CameraConfig
+    from world.visuals import VISUALS
+
+    p.add_argument("--visuals", choices=VISUALS, default=None,
+                   help="visual difficulty: camera noise and blur, lighting drift, textured "
+                   "floor and background, distractors, a look-alike pair (hard); --noise and "
+                   "--impulse override its noise")
+    camera = CameraConfig.FIELDS
+    p.add_argument("--noise", type=config_option("world.spec.CameraConfig", "noise_sigma"),
+                   default=None, metavar="SIGMA",
+                   help=f"camera Gaussian noise sigma, {camera['noise_sigma'].interval()}")
+    p.add_argument("--impulse", type=config_option("world.spec.CameraConfig", "impulse_fraction"),
+                   default=None, metavar="FRACTION",
+                   help="camera impulse noise: this fraction of the pixels of every frame turns "
+                   f"black or white (dead and hot pixels), {camera['impulse_fraction'].interval()}")
+
+
 def add_perception_arguments(p: argparse.ArgumentParser) -> None:
     """--perception and --weights: which segmentation perception runs."""
     from observe.records import PERCEPTION

@@ -14,6 +14,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsed
 from imitate.args import (
     add_model_arguments,
     add_perception_arguments,
+    add_picture_arguments,
     check_perception_arguments,
     config_option,
     input_file,
@@ -28,9 +29,9 @@ from world.files import AtomicFiles, check_writable
 from world.generate import MAX_OBJECTS, generate_scene
 from world.hand import time_limit_s
 from world.record import log_episode, recording_id_for, save_stream, write_recording
-from world.spec import CameraConfig, SceneSpec, load_scene
+from world.spec import SceneSpec, load_scene
 from world.tasks import TASKS
-from world.visuals import VISUALS, with_picture
+from world.visuals import with_picture
 
 if TYPE_CHECKING:
     from correspond.match_log import Match
@@ -54,18 +55,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--objects", type=int_in(1, MAX_OBJECTS), default=None, metavar="K",
                    help=f"number of objects in a generated scene (default {DEFAULT_OBJECTS}; 2 in "
                    "learn, behaviours, run and model)")
-    p.add_argument("--visuals", choices=VISUALS, default=None,
-                   help="visual difficulty: camera noise and blur, lighting drift, textured "
-                   "floor and background, distractors, a look-alike pair (hard); --noise and "
-                   "--impulse override its noise")
-    camera = CameraConfig.FIELDS
-    p.add_argument("--noise", type=config_option("world.spec.CameraConfig", "noise_sigma"),
-                   default=None, metavar="SIGMA",
-                   help=f"camera Gaussian noise sigma, {camera['noise_sigma'].interval()}")
-    p.add_argument("--impulse", type=config_option("world.spec.CameraConfig", "impulse_fraction"),
-                   default=None, metavar="FRACTION",
-                   help="camera impulse noise: this fraction of the pixels of every frame turns "
-                   f"black or white (dead and hot pixels), {camera['impulse_fraction'].interval()}")
+    add_picture_arguments(p)
     p.add_argument("--for-pusher", action="store_true",
                    help="generate a layout the pusher's body can solve (it cannot pass items)")
     p.add_argument("--scene", type=input_file((".toml", ".json")), metavar="FILE",

@@ -21,15 +21,15 @@ from typing import TYPE_CHECKING, Any
 from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn
 
-from imitate.args import add_engine_arguments, config_option, int_in
+from imitate.args import add_engine_arguments, add_picture_arguments, int_in
 from imitate.summary import print_rows, progress_bar
 from world.engine import Engine, EngineConfig
 from world.errors import CorruptFile, ImitateError, SceneError
 from world.files import AtomicFiles, check_writable, environment_failure, write_text_atomic
 from world.generate import MAX_OBJECTS, generate_scene
-from world.spec import CameraConfig, SceneSpec
+from world.spec import SceneSpec
 from world.tasks import TASKS, task_named
-from world.visuals import VISUALS, with_picture
+from world.visuals import with_picture
 
 if TYPE_CHECKING:
     from world.episode import Episode
@@ -79,14 +79,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="seeds A to B-1, one episode each")
     p.add_argument("--objects", type=int_in(1, MAX_OBJECTS), default=DEFAULT_OBJECTS,
                    metavar="K", help=f"items per scene (default {DEFAULT_OBJECTS})")
-    camera = CameraConfig.FIELDS
-    p.add_argument("--noise", type=config_option("world.spec.CameraConfig", "noise_sigma"),
-                   default=None, metavar="SIGMA",
-                   help=f"camera Gaussian noise sigma, {camera['noise_sigma'].interval()}")
-    p.add_argument("--impulse", type=config_option("world.spec.CameraConfig", "impulse_fraction"),
-                   default=None, metavar="FRACTION",
-                   help=f"camera impulse noise fraction, {camera['impulse_fraction'].interval()}")
-    p.add_argument("--visuals", choices=VISUALS, default=None, help="visual difficulty preset")
+    add_picture_arguments(p)
     p.add_argument("--observe", action="store_true",
                    help="also run perception on each episode's frames: the dataset gains the "
                    "perceived positions and behaviours of its objects (observed.xy_px, "
