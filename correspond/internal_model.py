@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from correspond.config import MAX_LOCATIONS, InternalModelConfig
-from correspond.search import successor_edges
+from correspond.search import Edges, successor_edges
 from world.controllers import ControlError, pusher_push, pusher_to
 from world.engine import Engine, chunks, current_engine
 from world.errors import CorruptFile, EnvironmentFailure, ImitateError
@@ -75,7 +75,7 @@ class InternalModel:
         return self.states.shape[0]
 
     @cached_property
-    def edges(self) -> list[list[tuple[int, int]]]:
+    def edges(self) -> Edges:
         """`successor_edges` of the model, kept for its searches."""
         return successor_edges(self.successors)
 

@@ -26,7 +26,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 LOGGED_TREE_NODES = 300  # the most search-tree nodes a recording draws per search
-Heuristic = Callable[[int, int], float]
+Heuristic = Sequence[float]  # per observed index j: a lower bound on the cost after j
 Proposals = Callable[[int, int], Sequence[int] | None]  # (s, j) -> proposed actions
 STAY = -1
 
@@ -64,15 +64,13 @@ class SearchResult:
 
 
 def layer_min_heuristic(cost: np.ndarray) -> Heuristic:
-    """h(s, j) = sum over later observed indices k > j of min_s D(s, k).
+    """h[j] = sum over later observed indices k > j of min_s D(s, k).
 
     Every path to the goal visits each later index at least once and pays at least the cheapest
     cost there, so h never overestimates; one step lowers it by at most its own cost, so it is
     consistent and A* settles each node once."""
     per_layer = cost.min(axis=0)
-    tail = np.concatenate([np.cumsum(per_layer[::-1])[::-1][1:], [0.0]])
-    tail_list = tail.tolist()
-    return lambda s, j: tail_list[j]
+    return np.concatenate([np.cumsum(per_layer[::-1])[::-1][1:], [0.0]]).tolist()
 
 
 def astar(
@@ -83,13 +81,14 @@ def astar(
     proposals: Proposals | None = None,
     guidance: float = 0.9,
     start_index: int = 0,
-    edges: Sequence[Sequence[tuple[int, int]]] | None = None,
+    edges: Edges | None = None,
 ) -> SearchResult:
     """Search from (start, start_index) to any (s, J - 1); a path costs (sum of D, robot
     actions), compared in that order.
 
     successors: (S, A) int array, successors[s, a] = s' or -1 where action a does not apply.
     cost: (S, J) array of D(s, j) >= 0.
+    heuristic: per observed index j, a lower bound on the cost still to pay after (s, j).
     guidance: in [0, 1), how much cheaper a proposed move is.
     edges: `successor_edges(successors)` if the caller keeps it (`InternalModel.edges`), so
     that searches of one model do not rebuild it.
@@ -112,24 +111,29 @@ def astar(
     if not 0.0 <= guidance < 1.0:
         raise ValueError(f"guidance={guidance} is outside [0, 1); 0.9 makes a proposed move "
                          "cost a tenth of D")
-    h = heuristic
+    h = [0.0] * n_obs if heuristic is None else list(heuristic)
+    if len(h) != n_obs:
+        raise ValueError(f"heuristic has {len(h)} values but cost has {n_obs} observed indices; "
+                         "build it from the same cost (layer_min_heuristic)")
     keep = 1.0 - guidance
     if edges is None:
         edges = successor_edges(successors)
-    elif len(edges) != n_states:
-        raise ValueError(f"edges has {len(edges)} states but cost has {n_states}; both must "
-                         "describe the same internal model")
-    d = cost.ravel().tolist()
+    elif edges.n_states != n_states:
+        raise ValueError(f"edges has {edges.n_states} states but cost has {n_states}; both "
+                         "must describe the same internal model")
+    starts, child_acts = edges.starts, edges.actions
+    child_base = edges.targets * n_obs + edges.advance  # a move's child at observed index 0
+    d = cost.ravel()
     n_nodes = n_states * n_obs
-    best = [float("inf")] * n_nodes
-    n_acts = [0] * n_nodes  # robot actions on the best path found so far
-    parent = [-1] * n_nodes
-    via = [STAY] * n_nodes
-    settled = bytearray(n_nodes)
+    best = np.full(n_nodes, np.inf)
+    n_acts = np.zeros(n_nodes, np.int64)  # robot actions on the best path found so far
+    parent = np.full(n_nodes, -1, np.int64)
+    via = np.full(n_nodes, STAY, np.int64)
+    settled = np.zeros(n_nodes, bool)
     reached = []  # settled nodes other than the root, in the order they were settled
     root = start * n_obs + start_index
     best[root] = d[root]
-    heap = [(d[root] + (h(start, start_index) if h else 0.0), d[root], 0, root)]
+    heap = [(float(d[root]) + h[start_index], float(d[root]), 0, root)]
     push, pop = heapq.heappush, heapq.heappop
     expanded = 0
     goal = -1
@@ -138,57 +142,76 @@ def astar(
         _, g, n, node = pop(heap)
         if settled[node]:
             continue
-        settled[node] = 1
+        settled[node] = True
+        best[node] = -np.inf  # so that no later path looks better: the node is final
         expanded += 1
         if parent[node] >= 0:
             reached.append(node)
         s, j = divmod(node, n_obs)
         if j == last:
-            goal = node
+            goal, goal_cost = node, g
             break
-        moves = edges[s]
-        proposed: dict[int, int] = {}
+        child = node + 1  # STAY: the demonstration advances, the robot does not act
+        g2 = g + float(d[child])
+        if g2 < best[child] or (g2 == best[child] and n < n_acts[child]):
+            best[child], n_acts[child] = g2, n
+            parent[child] = node
+            via[child] = STAY
+            push(heap, (g2 + h[j + 1], g2, n, child))
+        lo, hi = 2 * starts[s], 2 * starts[s + 1]
+        if lo == hi:
+            continue
+        # Every move, staying at j and advancing to j + 1, relaxed at once; a move costs D at
+        # its child, a tenth of it (guidance 0.9) where it is proposed.
+        children = child_base[lo:hi] + j
+        a_moves = child_acts[lo:hi]
+        step = d[children]
         if proposals is not None:
+            proposed = {}
             for a in proposals(s, j) or ():
                 if successors[s, a] >= 0:
                     proposed.setdefault(int(successors[s, a]), a)
-            moves = [(proposed.get(t, a), t) for a, t in moves]
-        # Children: STAY, then every move staying at j, then every move advancing.
-        child = node + 1
-        if not settled[child]:
-            g2 = g + d[child]
-            if g2 < best[child] or (g2 == best[child] and n < n_acts[child]):
-                best[child], n_acts[child] = g2, n
-                parent[child] = node
-                via[child] = STAY
-                push(heap, (g2 + h(s, j + 1) if h else g2, g2, n, child))
+            if proposed:
+                targets = edges.targets[lo:hi]
+                hit = np.isin(targets, list(proposed))
+                a_moves = np.where(hit, [proposed.get(t, -1) for t in targets.tolist()],
+                                   a_moves)
+                step = step * np.where(hit, keep, 1.0)
+        g2 = g + step
         n2 = n + 1
-        for step in (0, 1):
-            for a, t in moves:
-                child = t * n_obs + j + step
-                if settled[child]:
-                    continue
-                g2 = g + (d[child] * keep if t in proposed else d[child])
-                if g2 < best[child] or (g2 == best[child] and n2 < n_acts[child]):
-                    best[child], n_acts[child] = g2, n2
-                    parent[child] = node
-                    via[child] = a
-                    push(heap, (g2 + h(t, j + step) if h else g2, g2, n2, child))
+        known = best[children]
+        better = g2 < known
+        tie = g2 == known
+        if tie.any():
+            better |= tie & (n2 < n_acts[children])
+        pick = better.nonzero()[0]
+        if not pick.size:
+            continue
+        kids, g_kids = children[pick], g2[pick]
+        best[kids] = g_kids
+        n_acts[kids] = n2
+        parent[kids] = node
+        via[kids] = a_moves[pick]
+        f_kids = g_kids + np.where(pick < (hi - lo) // 2, h[j], h[j + 1])
+        for f, gk, kid in zip(f_kids.tolist(), g_kids.tolist(), kids.tolist(), strict=True):
+            push(heap, (f, gk, n2, kid))
     if goal < 0:
         raise ValueError("no path reaches the last observed state")
     chain, actions = [goal], []
     while parent[chain[-1]] >= 0:
-        actions.append(via[chain[-1]])
-        chain.append(parent[chain[-1]])
+        actions.append(int(via[chain[-1]]))
+        chain.append(int(parent[chain[-1]]))
     chain.reverse()
     actions.reverse()
     path = [divmod(n, n_obs) for n in chain]
+    from_nodes = parent[reached].tolist()
     return SearchResult(
         path=tuple(path),
         actions=tuple(actions),
-        cost=best[goal],
+        cost=goal_cost,
         nodes_expanded=expanded,
-        tree=tuple((divmod(parent[n], n_obs), divmod(n, n_obs)) for n in reached),
+        tree=tuple((divmod(p, n_obs), divmod(n, n_obs))
+                   for p, n in zip(from_nodes, reached, strict=True)),
     )
 
 
@@ -207,25 +230,42 @@ def loss_augmented_cost(cost: np.ndarray, reference: Sequence[tuple[int, int]],
     return np.maximum(cost - loss, 0.0)
 
 
-def successor_edges(successors: np.ndarray) -> list[list[tuple[int, int]]]:
-    """Per state, its distinct successors other than itself with the first action reaching each,
-    (a, t) in action order: the moves A* expands (self-loops dropped: STAY is the no-op)."""
-    return [[(a, t) for a, t in moves if t != s]
-            for s, moves in enumerate(distinct_successors(successors))]
+@dataclass(frozen=True)
+class Edges:
+    """A model's moves as A* expands them, in compressed rows: state s's moves are its distinct
+    successors other than itself, each with the first action reaching it, in action order
+    (self-loops dropped: STAY is the no-op). They are listed twice: entries [2 starts[s],
+    starts[s] + starts[s + 1]) keep the observed index (advance 0), the next ones, up to
+    2 starts[s + 1], advance it (advance 1)."""
+
+    starts: list[int]  # (S + 1,) where each state's moves begin, counted once
+    actions: np.ndarray  # (2E,) int64
+    targets: np.ndarray  # (2E,) int64
+    advance: np.ndarray  # (2E,) int64, 0 or 1
+
+    @property
+    def n_states(self) -> int:
+        return len(self.starts) - 1
 
 
-def distinct_successors(successors: np.ndarray) -> list[list[tuple[int, int]]]:
-    """Per state, its distinct successors t (>= 0) with the first action a reaching each, as
-    (a, t) in action order: many actions of a model coincide (a blocked drive, a failed push)."""
+def successor_edges(successors: np.ndarray) -> Edges:
+    """The moves A* expands: per state, its distinct successors t >= 0, t != s, with the first
+    action reaching each (many actions of a model coincide: a blocked drive, a failed push)."""
     succ = np.asarray(successors)
-    n_actions = succ.shape[1]
+    n_states, n_actions = succ.shape
     order = np.argsort(succ, axis=1, kind="stable")
     targets = np.take_along_axis(succ, order, axis=1)
     first = np.ones(targets.shape, dtype=bool)
     first[:, 1:] = targets[:, 1:] != targets[:, :-1]
-    first &= targets >= 0
+    first &= (targets >= 0) & (targets != np.arange(n_states)[:, None])
     actions = np.sort(np.where(first, order, n_actions), axis=1)
     reached = np.take_along_axis(succ, np.minimum(actions, n_actions - 1), axis=1)
-    counts = first.sum(axis=1).tolist()
-    return [list(zip(a[:c], t[:c], strict=True))
-            for a, t, c in zip(actions.tolist(), reached.tolist(), counts, strict=True)]
+    keep = actions < n_actions
+    starts = np.concatenate([[0], np.cumsum(keep.sum(axis=1))])
+    row = np.nonzero(keep)[0]
+    k = np.arange(len(row))
+    slots = np.concatenate((starts[row] + k, starts[row + 1] + k))  # first copy, second copy
+    doubled = np.empty((3, 2 * len(row)), np.int64)
+    doubled[:, slots] = np.stack([np.tile(actions[keep], 2), np.tile(reached[keep], 2),
+                                  np.repeat([0, 1], len(row))])
+    return Edges(starts.tolist(), *doubled)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import heapq
+
 import numpy as np
 import pytest
 from scipy.sparse import csr_matrix
@@ -208,3 +210,79 @@ def test_loss_augmented_search_matches_brute_force(seed):
     assert np.allclose(augmented[~on_ref], np.maximum(cost[~on_ref] - 0.3, 0.0))
     with pytest.raises(ValueError, match="margin=-1"):
         loss_augmented_cost(cost, reference, -1.0)
+
+
+
+def node_by_node_astar(successors, cost, start, heuristic=None, proposals=None, guidance=0.9):
+    """The search written plainly, one child at a time (the form it had before it was
+    vectorised): the oracle the vectorised relaxation must match move for move."""
+    n_obs = cost.shape[1]
+    h = [0.0] * n_obs if heuristic is None else list(heuristic)
+    moves_of = []
+    for s, row in enumerate(successors.tolist()):
+        first = {}
+        for a, t in enumerate(row):
+            if t >= 0 and t != s:
+                first.setdefault(t, a)
+        moves_of.append(sorted((a, t) for t, a in first.items()))
+    d = cost.ravel().tolist()
+    best = [float("inf")] * len(d)
+    n_acts, parent, via = [0] * len(d), [-1] * len(d), [STAY] * len(d)
+    settled, reached = bytearray(len(d)), []
+    root = start * n_obs
+    best[root] = d[root]
+    heap = [(d[root] + h[0], d[root], 0, root)]
+    while heap:
+        _, g, n, node = heapq.heappop(heap)
+        if settled[node]:
+            continue
+        settled[node] = 1
+        if parent[node] >= 0:
+            reached.append(node)
+        s, j = divmod(node, n_obs)
+        if j == n_obs - 1:
+            break
+        proposed = {}
+        for a in (proposals(s, j) or ()) if proposals else ():
+            if successors[s, a] >= 0:
+                proposed.setdefault(int(successors[s, a]), a)
+        moves = [(proposed.get(t, a), t) for a, t in moves_of[s]]
+        candidates = [(node + 1, STAY, n, d[node + 1], j + 1)]
+        for jj in (j, j + 1):
+            candidates += [(t * n_obs + jj, a, n + 1,
+                            d[t * n_obs + jj] * (1 - guidance) if t in proposed
+                            else d[t * n_obs + jj], jj) for a, t in moves]
+        for child, a, n2, c, jj in candidates:
+            g2 = g + c
+            if not settled[child] and (g2 < best[child]
+                                       or (g2 == best[child] and n2 < n_acts[child])):
+                best[child], n_acts[child], parent[child], via[child] = g2, n2, node, a
+                heapq.heappush(heap, (g2 + h[jj], g2, n2, child))
+    chain = [node]
+    while parent[chain[-1]] >= 0:
+        chain.append(parent[chain[-1]])
+    return ([divmod(x, n_obs) for x in reversed(chain)],
+            [(divmod(parent[x], n_obs), divmod(x, n_obs)) for x in reached], best[node])
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_vectorised_search_matches_the_node_by_node_one(seed):
+    """Path, cost and settled tree, ties included: costs on a coarse grid (many equal sums)
+    with zeros, self-loops and actions reaching the same state, proposals at some nodes, with
+    and without the heuristic."""
+    rng = np.random.default_rng(seed)
+    successors, cost = random_model(rng, 40, 6, 7)
+    loops = rng.random(40) < 0.2
+    successors[loops, 0] = np.flatnonzero(loops)
+    successors[:, 5] = np.where(rng.random(40) < 0.5, successors[:, 4], successors[:, 5])
+    cost = np.round(cost * 2) / 2
+    chosen = rng.random((40, 7)) < 0.2
+
+    def proposals(s, j):
+        return np.flatnonzero(successors[s] >= 0)[-2:].tolist() if chosen[s, j] else None
+
+    for heuristic in (None, layer_min_heuristic(cost)):
+        for props in (None, proposals):
+            result = astar(successors, cost, 0, heuristic=heuristic, proposals=props)
+            path, tree, total = node_by_node_astar(successors, cost, 0, heuristic, props)
+            assert (list(result.path), list(result.tree), result.cost) == (path, tree, total)

@@ -140,8 +140,6 @@ class EpisodeStream:
         task = task_named(spec.task)
         recorder = TruthRecorder(physics)
         labels = recorder.rows["label"]
-        h, w = spec.camera.height_px, spec.camera.width_px
-        blank = np.zeros((h, w), dtype=np.uint8)
         period_s = spec.physics.frame_period_s
         events_seen = 0
 
@@ -155,7 +153,7 @@ class EpisodeStream:
                     self._on_render(img, mask)
                 gain, contrast = self._drift.at(t * period_s)
                 image = apply_effects(img, spec.camera, self._camera_rng, gain, contrast)
-            recorder.record(mask if self._render else blank)
+            recorder.record(mask)
             x_m, bins = physics.xy_m[:, 0].copy(), recorder.rows["bin_index"][-1]
             events = tuple(physics.events[events_seen:])
             events_seen = len(physics.events)

@@ -127,13 +127,17 @@ class TruthRecorder:
             )
         }
 
-    def record(self, mask: np.ndarray) -> None:
-        """Append the current frame. `mask` is the renderer's instance mask for this frame."""
+    def record(self, mask: np.ndarray | None) -> None:
+        """Append the current frame. `mask` is the renderer's instance mask for this frame, None
+        where nothing is drawn (nothing is then visible)."""
         ph = self.physics
         n = len(ph.bodies)
         xy, v, omega = ph.xy_m.copy(), ph.v_mps.copy(), ph.omega_radps.copy()
-        counts = cv2.calcHist([mask], [0], None, [256], [0, 256]).ravel()[1 : n + 1]
-        visible = np.minimum(1.0, counts / self.full_area_px)
+        if mask is None:
+            visible = np.zeros(n)
+        else:
+            counts = cv2.calcHist([mask], [0], None, [256], [0, 256]).ravel()[1 : n + 1]
+            visible = np.minimum(1.0, counts / self.full_area_px)
         contacts = ph.touching > 0
         grasped = grasped_mask(ph)
         bins = ph.bin_index(xy)
