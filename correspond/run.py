@@ -21,8 +21,8 @@ from correspond.internal_model import InternalModel, cached_internal_model
 from correspond.learn import Demonstration, IterationRecord, Learner, learn
 from correspond.search import astar, layer_min_heuristic
 from observe.model import DemonstrationModel, synchronise
-from observe.pipeline import observe_frames
-from world.demonstrator import repeated_demonstrations
+from observe.pipeline import observe_stream
+from world.demonstrator import repeated_streams
 from world.episode import Episode
 from world.errors import ImitateError
 from world.fields import Rule, Rules, check_fields
@@ -102,10 +102,11 @@ def merge_repeats(models: Sequence[DemonstrationModel], spec: SceneSpec | None =
 
 def observe_layout(spec: SceneSpec, seed: int, demo: DemoConfig = DEFAULT_DEMO
                    ) -> tuple[DemonstrationModel, tuple[float | None, ...]]:
-    """`demo.repeats` demonstrations of the layout, each perceived from its frames (and its
-    frames dropped before the next), merged (`merge_repeats`)."""
-    models = [observe_frames(e.frames, e.camera, e.frame_period_s).model
-              for e in repeated_demonstrations(seen_spec(spec, demo), seed, demo.repeats)]
+    """`demo.repeats` demonstrations of the layout, each perceived frame by frame as it is drawn
+    (no frame kept), merged (`merge_repeats`)."""
+    models = [observe_stream((f.image for f in stream), stream.camera,
+                             stream.spec.physics.frame_period_s).model
+              for stream in repeated_streams(seen_spec(spec, demo), seed, demo.repeats)]
     return merge_repeats(models, spec)
 
 

@@ -9,6 +9,7 @@ least a third of an object is visible, behaviour labels per frame), never a live
 from __future__ import annotations
 
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -132,11 +133,8 @@ def drop_still_decoys(tracks: Tracks, frames: np.ndarray) -> Tracks:
     return keep_tracks(tracks, [not d for d in still_decoys(tracks, frames)])
 
 
-def observe_frames(frames: np.ndarray, camera: CameraModel, frame_period_s: float,
-                   perception: str = "classic", weights: Path | None = None) -> Observation:
-    """Frames (T, H, W, 3) uint8 RGB and the camera model -> the observation, stage by stage.
-    `perception` picks the segmentation (`PERCEPTION`); `weights` the learned one's file
-    (default: the shipped weights)."""
+def check_frames(frames: np.ndarray, camera: CameraModel) -> None:
+    """Frames perception can read: (T, H, W, 3) uint8 RGB, large enough, the camera's size."""
     if not (isinstance(frames, np.ndarray) and frames.ndim == 4 and frames.shape[0] > 0
             and frames.shape[3] == 3 and frames.dtype == np.uint8):
         raise ImitateError(
@@ -153,11 +151,47 @@ def observe_frames(frames: np.ndarray, camera: CameraModel, frame_period_s: floa
             f"frames are {frames.shape[2]}x{frames.shape[1]} px but the camera model is "
             f"{camera.width_px}x{camera.height_px} px; use the camera the frames came from"
         )
+
+
+def observe_frames(frames: np.ndarray, camera: CameraModel, frame_period_s: float,
+                   perception: str = "classic", weights: Path | None = None) -> Observation:
+    """Frames (T, H, W, 3) uint8 RGB and the camera model -> the observation, stage by stage.
+    `perception` picks the segmentation (`PERCEPTION`); `weights` the learned one's file
+    (default: the shipped weights)."""
+    check_frames(frames, camera)
     seconds: dict[str, float] = {}
     start = time.perf_counter()
     chosen = choose_perception(frames[0], perception)
     bins, detections = detect_all(frames, camera, chosen, weights)
     seconds["detect"], start = _lap(start)
+    return _observed(bins, detections, camera, frame_period_s, seconds, start, chosen, frames)
+
+
+def observe_stream(frames: Iterable[np.ndarray], camera: CameraModel, frame_period_s: float
+                   ) -> Observation:
+    """`observe_frames` with the `classic` segmentation, each (H, W, 3) uint8 RGB frame detected
+    as it comes and none kept: the memory of one frame, whatever the episode's length."""
+    seconds: dict[str, float] = {}
+    start = time.perf_counter()
+    detector = IncrementalDetector()
+    bins: tuple[BinObservation, ...] = ()
+    detections = []
+    for frame in frames:
+        if not detections:
+            check_frames(frame[None], camera)
+            bins = detect_bins(frame, camera)
+        detections.append(detector.detect(frame))
+    if not detections:
+        raise ImitateError("the frame stream is empty; perception needs at least one frame")
+    seconds["detect"], start = _lap(start)
+    return _observed(bins, tuple(detections), camera, frame_period_s, seconds, start, "classic")
+
+
+def _observed(bins: tuple[BinObservation, ...], detections: tuple[FrameDetections, ...],
+              camera: CameraModel, frame_period_s: float, seconds: dict[str, float],
+              start: float, chosen: str, frames: np.ndarray | None = None) -> Observation:
+    """The stages after detection: tracks (less still decoys on the learned path, which reads
+    `frames`), fluents, segments, the demonstration model."""
     learned = chosen == "learned"
     tracks = track(detections, camera, frame_period_s, bins,
                    LEARNED_TRACKING if learned else None)
@@ -165,8 +199,8 @@ def observe_frames(frames: np.ndarray, camera: CameraModel, frame_period_s: floa
         tracks = drop_still_decoys(tracks, frames)
     if not tracks.track_ids:
         raise ImitateError(
-            f"no object was found in the {frames.shape[0]} frames of {frames.shape[2]}x"
-            f"{frames.shape[1]} px: perception needs items in view; observe frames of a scene "
+            f"no object was found in the {len(detections)} frames of {camera.width_px}x"
+            f"{camera.height_px} px: perception needs items in view; observe frames of a scene "
             "with items, e.g. a recording written by `imitate demo`"
         )
     seconds["track"], start = _lap(start)

@@ -12,8 +12,8 @@ import pytest
 from correspond.run import merge_repeats
 from imitate.cli import main
 from observe.model import BIN_FEATURE, DemonstrationModel, pair_objects, synchronise
-from observe.pipeline import observe_frames
-from world.demonstrator import end_bins, grasp_order, repeated_demonstrations
+from observe.pipeline import observe_frames, observe_stream
+from world.demonstrator import end_bins, grasp_order, repeated_demonstrations, repeated_streams
 from world.errors import ImitateError
 from world.generate import generate_scene
 
@@ -48,6 +48,26 @@ def slowed(model: DemonstrationModel, factor: int) -> DemonstrationModel:
         features=features, behaviour=model.behaviour[idx][:, rev],
         agent_xy_m=model.agent_xy_m[idx],
     )
+
+
+def test_streamed_repeats_are_seen_as_the_held_ones(episodes):
+    """Perceiving each frame as it is drawn (no frame kept, as learning does) gives the
+    observation of the whole episode held in memory, repeat by repeat."""
+    streams = repeated_streams(episodes[0].spec, 0, 2)
+    for held, stream in zip(episodes, streams, strict=True):
+        seen = observe_stream((f.image for f in stream), stream.camera,
+                              stream.spec.physics.frame_period_s)
+        whole = observe_frames(held.frames, held.camera, held.frame_period_s)
+        assert stream.outcome().n_frames == held.n_frames
+        np.testing.assert_array_equal(seen.tracks.xy_px, whole.tracks.xy_px)
+        np.testing.assert_array_equal(seen.segments.labels, whole.segments.labels)
+        np.testing.assert_array_equal(seen.model.features, whole.model.features)
+        assert seen.bins == whole.bins
+
+
+def test_an_empty_stream_is_refused(episodes):
+    with pytest.raises(ImitateError, match="stream is empty"):
+        observe_stream(iter(()), episodes[0].camera, episodes[0].frame_period_s)
 
 
 def test_repeats_keep_the_plan_and_vary_the_timing(episodes):

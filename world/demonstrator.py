@@ -14,7 +14,7 @@ from functools import partial
 
 import numpy as np
 
-from world.episode import Episode, run_episode
+from world.episode import Episode, EpisodeStream, run_episode
 from world.hand import time_limit_s
 from world.physics import Physics
 from world.spec import SceneSpec
@@ -31,6 +31,11 @@ def demonstration_script(physics: Physics, rng: np.random.Generator,
     return task_named(physics.spec.task).script(physics, rng, order, bins)
 
 
+def _script(order: Sequence[int] | None, bins: Sequence[int] | None):
+    return partial(demonstration_script, order=None if order is None else tuple(order),
+                   bins=None if bins is None else tuple(bins))
+
+
 def run_demonstration(
     spec: SceneSpec, seed: int, progress: Callable[[int], None] | None = None,
     on_render: Callable[[np.ndarray, np.ndarray], None] | None = None,
@@ -40,10 +45,28 @@ def run_demonstration(
     success come back (`Episode.failure` says why it failed; `on_render` as in
     `world.episode.run_episode`). `order` and `bins` fix the order the hand takes the items
     in and the bin each goes into."""
-    script = partial(demonstration_script, order=None if order is None else tuple(order),
-                     bins=None if bins is None else tuple(bins))
-    return run_episode(spec, "hand", script, seed, max_duration_s=time_limit_s(spec),
+    return run_episode(spec, "hand", _script(order, bins), seed, max_duration_s=time_limit_s(spec),
                        progress=progress, on_render=on_render)
+
+
+def demonstration_stream(spec: SceneSpec, seed: int, order: Sequence[int] | None = None,
+                         bins: Sequence[int] | None = None) -> EpisodeStream:
+    """`run_demonstration` as a stream of frames, for a caller that perceives each frame as it
+    is drawn and keeps none (a wide arena's episode is over a gigabyte of frames)."""
+    return EpisodeStream(spec, "hand", _script(order, bins), seed,
+                         max_duration_s=time_limit_s(spec))
+
+
+def repeated_streams(spec: SceneSpec, seed: int, repeats: int) -> Iterator[EpisodeStream]:
+    """`repeated_demonstrations` as streams: run each to its end before asking for the next
+    (the repeats follow the first's item order and bins)."""
+    if repeats < 1:
+        raise ValueError(f"repeats={repeats!r} must be at least 1; give 1 for one demonstration")
+    first = demonstration_stream(spec, seed)
+    yield first
+    done = first.outcome()
+    for r in range(1, repeats):
+        yield demonstration_stream(spec, repeat_seed(seed, r), grasp_order(done), end_bins(done))
 
 
 def grasp_order(episode: Episode) -> tuple[int, ...]:
