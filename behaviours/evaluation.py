@@ -16,7 +16,6 @@ import copy
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
-import cv2
 import numpy as np
 import torch
 
@@ -30,8 +29,7 @@ from correspond.execute import ClosedLoopRun, execute_closed_loop
 from correspond.internal_model import Simulator
 from correspond.learn import Demonstration, learn
 from correspond.run import Layout
-from world.episode import Episode
-from world.errors import ImitateError
+from world.episode import Episode, png_frame
 
 
 @dataclass(frozen=True)
@@ -49,13 +47,7 @@ class Attempt:
 def png_frames(episode: Episode) -> tuple[bytes, ...]:
     """The episode's camera frames as PNG files: what a log needs of them, a few KB each
     instead of the raw frames and masks."""
-    out = []
-    for t, frame in enumerate(episode.frames):
-        ok, png = cv2.imencode(".png", cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
-        if not ok:
-            raise ImitateError(f"PNG encoding of rollout frame {t} failed")
-        out.append(png.tobytes())
-    return tuple(out)
+    return tuple(png_frame(frame) for frame in episode.frames)
 
 
 def execute_behaviour(layout: Layout, inst: BehaviourInstance, problem: Problem,

@@ -56,11 +56,12 @@ def run_and_settle(physics: Physics, action: int, cart_x_m: np.ndarray,
 
 def execute_policy(
     spec: SceneSpec, model: InternalModel, actions: Sequence[int], seed: int,
-    render: bool = True,
+    render: bool = True, as_png: bool = False,
 ) -> tuple[Episode, float]:
     """The pusher carries out `actions` from the scene's start; a primitive that cannot run
     from where things ended up (e.g. no item on that side) is skipped, as it would fail.
-    Without `render` the episode has no frames (the reward is the same)."""
+    Without `render` the episode has no frames (the reward is the same); with `as_png` it keeps
+    them as PNG files only (`world.episode.run_episode`)."""
     spacing = float(model.locations_x_m[1] - model.locations_x_m[0])
     names = model.action_names
 
@@ -73,7 +74,7 @@ def execute_policy(
             except ControlError:
                 continue
 
-    episode = run_episode(spec, "pusher", script, seed, render=render)
+    episode = run_episode(spec, "pusher", script, seed, render=render, as_png=as_png)
     truth = episode.truth
     return episode, task_reward(spec, truth.xy_m[-1], truth.bin_index[-1])
 
@@ -144,7 +145,7 @@ def plan_steps(plan: SearchResult) -> list[tuple[int, int, int]]:
 
 def execute_replanning(
     spec: SceneSpec, model: InternalModel, plan: SearchResult, replan: Replan, seed: int,
-    render: bool = True, max_replans: int = MAX_REPLANS,
+    render: bool = True, max_replans: int = MAX_REPLANS, as_png: bool = False,
 ) -> ReplanningRun:
     """Carry out `plan` (a search from the scene's start) in the physics, closed loop: after
     each primitive the world settles (at most `SETTLE_S`) and is snapped to the grid as the
@@ -172,7 +173,7 @@ def execute_replanning(
                 replans += 1
                 steps = plan_steps(replan(s, j))
 
-    episode = run_episode(spec, "pusher", script, seed, render=render)
+    episode = run_episode(spec, "pusher", script, seed, render=render, as_png=as_png)
     truth = episode.truth
     reward = task_reward(spec, truth.xy_m[-1], truth.bin_index[-1])
     return ReplanningRun(episode, tuple(actions), tuple(states), replans, reward)

@@ -16,7 +16,6 @@ import json
 from collections.abc import Sequence
 from dataclasses import asdict
 
-import cv2
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
@@ -25,7 +24,7 @@ from correspond.internal_model import InternalModel
 from correspond.learn import IterationRecord
 from correspond.run import Execution, LearnOutcome
 from correspond.search import LOGGED_TREE_NODES, STAY, SearchResult
-from world.errors import ImitateError
+from world.episode import png_frame
 from world.record import log_agent_columns, recording_id
 from world.state import action_names, state_names
 from world.tasks import task_named
@@ -134,14 +133,12 @@ def log_final(rec: rr.RecordingStream, history: Sequence[IterationRecord],
 
 def log_execution(rec: rr.RecordingStream, k: int, execution: Execution) -> None:
     episode = execution.episode
-    for t in range(episode.n_frames):
+    pngs = episode.frames_png or tuple(png_frame(f) for f in episode.frames)
+    for t, png in enumerate(pngs):
         rec.set_time("frame", sequence=t)
         rec.set_time("time", duration=t * episode.frame_period_s)
-        ok, png = cv2.imencode(".png", cv2.cvtColor(episode.frames[t], cv2.COLOR_RGB2BGR))
-        if not ok:
-            raise ImitateError(f"PNG encoding of execution frame {t} failed")
         rec.log(f"{EXECUTION_PATH}/{k}/image",
-                rr.EncodedImage(contents=png.tobytes(), media_type="image/png"))
+                rr.EncodedImage(contents=png, media_type="image/png"))
     if episode.states is not None and episode.actions is not None:
         spec, truth = episode.spec, episode.truth
         task = task_named(spec.task)

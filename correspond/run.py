@@ -241,11 +241,11 @@ def run_policy(learner: Learner, layout: Layout, keep_episode: bool = True,
             layout.spec, model, result,
             lambda s, j: astar(model.successors, cost, s, heuristic=heuristic, start_index=j,
                                edges=model.edges),
-            layout.seed, render=keep_episode)
+            layout.seed, render=keep_episode, as_png=keep_episode)
         return Execution(layout.seed, run.actions, run.episode if keep_episode else None,
                          run.reward, run.replans)
     episode, reward = execute_policy(layout.spec, layout.model, result.robot_actions, layout.seed,
-                                     render=keep_episode)
+                                     render=keep_episode, as_png=keep_episode)
     return Execution(layout.seed, result.robot_actions, episode if keep_episode else None, reward)
 
 

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
+import cv2
 import numpy as np
 
 from world.camera import CameraModel
@@ -42,6 +43,7 @@ class Episode:
     states: np.ndarray | None = None  # (T, S) float64 observation.state
     actions: np.ndarray | None = None  # (T, A) float64
     rewards: np.ndarray | None = None  # (T,) float64 task reward
+    frames_png: tuple[bytes, ...] = field(default=(), repr=False)  # `png_frame` of each frame
 
     @property
     def n_frames(self) -> int:
@@ -209,6 +211,14 @@ class EpisodeStream:
         )
 
 
+def png_frame(image: np.ndarray) -> bytes:
+    """An (H, W, 3) uint8 RGB frame as a PNG file."""
+    ok, png = cv2.imencode(".png", cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise RuntimeError(f"PNG encoding of a {image.shape} frame failed")
+    return png.tobytes()
+
+
 def run_episode(
     spec: SceneSpec,
     agent: str | None,
@@ -218,20 +228,24 @@ def run_episode(
     progress: Callable[[int], None] | None = None,
     render: bool = True,
     on_render: Callable[[np.ndarray, np.ndarray], None] | None = None,
+    as_png: bool = False,
 ) -> Episode:
     """An `EpisodeStream` run to its end and held in memory as one `Episode` (for callers that
-    want every frame at once: tests, the Python API, perception)."""
+    want every frame at once: tests, the Python API, perception); `as_png` keeps each frame as
+    a PNG file instead (`Episode.frames_png`, for a log: memory of a few KB a frame)."""
     stream = EpisodeStream(spec, agent, script, seed, max_duration_s, render, on_render)
     h, w = stream.spec.camera.height_px, stream.spec.camera.width_px
     # Room for the longest episode, written in place: pages never written are never resident,
     # and the episode is not held twice as it would be by stacking a list of frames.
-    size = stream.max_frames + 1 if render else 0
+    size = stream.max_frames + 1 if render and not as_png else 0
     frames = np.empty((size, h, w, 3), dtype=np.uint8)
     masks = np.empty((size, h, w), dtype=np.uint8)
-    states, actions, rewards = [], [], []
+    pngs, states, actions, rewards = [], [], [], []
     n = 0
     for frame in stream:
-        if render:
+        if render and as_png:
+            pngs.append(png_frame(frame.image))
+        elif render:
             frames[frame.index], masks[frame.index] = frame.image, frame.mask
         states.append(frame.state)
         actions.append(frame.action)
@@ -239,5 +253,6 @@ def run_episode(
         n = frame.index + 1
         if progress is not None:
             progress(n)
-    return stream.outcome(frames[:n], masks[:n], np.stack(states), np.stack(actions),
-                          np.array(rewards))
+    episode = stream.outcome(frames[: min(n, size)], masks[: min(n, size)], np.stack(states),
+                             np.stack(actions), np.array(rewards))
+    return replace(episode, frames_png=tuple(pngs)) if pngs else episode
