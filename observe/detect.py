@@ -297,15 +297,31 @@ class Detector:
             self.impulses = impulse_fraction(rgb) > NOISY_IMPULSE_FRACTION
         return denoise(rgb) if self.noisy or self.impulses else rgb
 
+    def check(self, rgb: np.ndarray) -> np.ndarray:
+        """The frame, checked to be one this detector reads."""
+        return _rgb(rgb)
+
+    def colours(self, rgb: np.ndarray) -> np.ndarray:
+        """The image the thresholds read: HSV."""
+        return cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
+
+    def box(self, hsv: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """Pixels within an HSV box (255), as is."""
+        return cv2.inRange(hsv, lo, hi)
+
+    def hue(self, hsv: np.ndarray) -> np.ndarray:
+        """The OpenCV hue (0..179) of each pixel."""
+        return hsv[..., 0]
+
     def in_range(self, hsv: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         """Pixels within an HSV box; on noisy frames opened with a 3x3 square, which removes
         specks and the 1-2 px lines of in-between colours that the camera's blur leaves along
         every edge (floor and sky, a bin's rim and fill)."""
-        mask = cv2.inRange(hsv, lo, hi)
+        mask = self.box(hsv, lo, hi)
         return cv2.morphologyEx(mask, cv2.MORPH_OPEN, OPEN_KERNEL) if self.noisy else mask
 
     def detect(self, rgb: np.ndarray) -> FrameDetections:
-        hsv = cv2.cvtColor(self.prepare(_rgb(rgb)), cv2.COLOR_RGB2HSV)
+        hsv = self.colours(self.prepare(self.check(rgb)))
         agent, agent_mask = self._agent(hsv, (0, 0))
         return FrameDetections(tuple(self.objects_in(hsv, (0, 0), agent_mask)), agent)
 
@@ -340,12 +356,12 @@ class Detector:
                 if partial and near_agent is None:
                     hidden = cv2.bitwise_or(agent_mask, white)
                     near_agent = cv2.dilate(hidden, np.ones((3, 3), np.uint8))
-            hue = hsv[y : y + h, x : x + w, 0][sub > 0]
+            hue = self.hue(hsv[y : y + h, x : x + w])[sub > 0]
             counts = np.bincount(HUE_CLASS[hue], minlength=6)
             order = np.argsort(counts)[::-1]
             pieces: list[tuple[np.ndarray, np.ndarray, np.ndarray, str]] = []
             if counts[order[1]] > max(4, 0.05 * counts[order[0]]):
-                classes = HUE_CLASS[hsv[y : y + h, x : x + w, 0]]
+                classes = HUE_CLASS[self.hue(hsv[y : y + h, x : x + w])]
                 for k in order:
                     if counts[k] < min_area:
                         break
@@ -407,7 +423,7 @@ class Detector:
             cv2.drawContours(blob, [c], -1, 255, -1, offset=(0, 0))
             mask = cv2.bitwise_and(mask, blob)
         roi = hsv[y : y + h, x : x + w]
-        core = cv2.inRange(roi, PALM_LO, HAND_HI) if kind == "hand" else mask[y : y + h, x : x + w]
+        core = self.box(roi, PALM_LO, HAND_HI) if kind == "hand" else mask[y : y + h, x : x + w]
         m = cv2.moments(core, True)
         if m["m00"] == 0:
             m = cv2.moments(mask[y : y + h, x : x + w], True)
@@ -468,7 +484,7 @@ class IncrementalDetector(Detector):
         self.last: FrameDetections | None = None
 
     def detect(self, rgb: np.ndarray) -> FrameDetections:
-        rgb = _rgb(rgb)
+        rgb = self.check(rgb)
         prev, last = self.prev, self.last
         self.prev = rgb
         if (prev is None or last is None or prev.shape != rgb.shape or self.noisy
@@ -476,12 +492,14 @@ class IncrementalDetector(Detector):
             self.last = super().detect(rgb)
             return self.last
         h, w = rgb.shape[:2]
+        channels = rgb.shape[2] if rgb.ndim == 3 else 1
         diff = cv2.absdiff(rgb.reshape(h, -1), prev.reshape(h, -1))
         x, y, bw, bh = cv2.boundingRect(diff)
         if bw == 0:
             return last
         m = ROI_MARGIN_PX
-        x0, x1, y0, y1 = x // 3 - m, (x + bw - 1) // 3 + 1 + m, y - m, y + bh + m
+        x0, x1 = x // channels - m, (x + bw - 1) // channels + 1 + m
+        y0, y1 = y - m, y + bh + m
         boxes = [d.bbox_xywh_px for d in last.objects]
         if last.agent is not None:
             boxes.append(last.agent.bbox_xywh_px)
@@ -498,7 +516,7 @@ class IncrementalDetector(Detector):
         if (x1 - x0) * (y1 - y0) > self.full_frac * w * h:
             self.last = super().detect(rgb)
             return self.last
-        hsv = cv2.cvtColor(rgb[y0:y1, x0:x1], cv2.COLOR_RGB2HSV)
+        hsv = self.colours(rgb[y0:y1, x0:x1])
         keep_agent = last.agent is not None and not inside[-1]
         if keep_agent:
             agent = last.agent
@@ -510,3 +528,42 @@ class IncrementalDetector(Detector):
         found = self.objects_in(hsv, (x0, y0), mask)
         self.last = FrameDetections(tuple(kept + found), agent)
         return self.last
+
+
+class CodeDetector(IncrementalDetector):
+    """`IncrementalDetector` on frames of colour codes, (H, W) uint8 indices into `code_rgb`
+    (256 flat RGB colours), instead of RGB frames: each HSV box becomes a 256-entry table
+    over the codes, so the detections are those of the RGB frames the codes stand for, without
+    converting a frame to colours and back. The frames they stand for must be clean (no
+    median filter): `is_noisy` false on the first."""
+
+    def __init__(self, code_rgb: np.ndarray, full_frac: float = 0.5) -> None:
+        super().__init__(full_frac)
+        self.noisy = self.impulses = False
+        self.code_hsv = cv2.cvtColor(code_rgb.reshape(256, 1, 3), cv2.COLOR_RGB2HSV)
+        self.code_hue = np.ascontiguousarray(self.code_hsv[:, 0, 0])
+        self.tables: dict[bytes, np.ndarray] = {}
+
+    def check(self, codes: np.ndarray) -> np.ndarray:
+        if not (isinstance(codes, np.ndarray) and codes.ndim == 2 and codes.dtype == np.uint8):
+            raise ImitateError(
+                f"a code frame must be an (H, W) uint8 array, got "
+                f"{getattr(codes, 'shape', None)} {getattr(codes, 'dtype', type(codes).__name__)}"
+            )
+        return codes
+
+    def prepare(self, codes: np.ndarray) -> np.ndarray:
+        return codes
+
+    def colours(self, codes: np.ndarray) -> np.ndarray:
+        return codes
+
+    def box(self, codes: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        key = lo.tobytes() + hi.tobytes()
+        table = self.tables.get(key)
+        if table is None:
+            table = self.tables[key] = cv2.inRange(self.code_hsv, lo, hi).reshape(256)
+        return cv2.LUT(codes, table)
+
+    def hue(self, codes: np.ndarray) -> np.ndarray:
+        return self.code_hue[codes]

@@ -31,8 +31,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from observe.detect import HUE_CLASS, detect_bins
-from observe.records import BinObservation, Tracks
+from observe.detect import HUE_CLASS, CodeDetector, IncrementalDetector, detect_bins, is_noisy
+from observe.records import BinObservation, FrameDetections, Tracks
 from world.camera import CameraModel
 from world.demonstrator import run_demonstration
 from world.errors import ImitateError, SceneError
@@ -66,6 +66,9 @@ CODE_RGB = np.zeros((256, 3), np.uint8)
 CODE_RGB[: len(CLASSES)] = PAINT
 CODE_RGB[len(CLASSES) : len(CLASSES) + len(COLOURS)] = [PALETTE_RGB[c] for c in COLOURS]
 HUE_CODE = (len(CLASSES) + HUE_CLASS).astype(np.uint8)
+# Each class's code before objects are painted: objects and bins are background.
+CLASS_CODE = np.zeros(256, np.uint8)
+CLASS_CODE[: len(CLASSES)] = [0, 0, MARKER, PALM, FINGER, PUSHER, 0]
 
 
 class WeightsError(ImitateError):
@@ -431,14 +434,19 @@ def _one_agent(classes: np.ndarray) -> np.ndarray:
 
 
 def canonical(seen: Classified, t: int, frame: np.ndarray) -> np.ndarray:
-    """Frame t's reading -> the full-size canonical rendering: the agent's classes (its
-    largest region), objects
-    where the smooth object margin is positive (in the palette colour of the filtered hue),
-    markers where the marker margin is too. Hues are read only in the box around the
-    objects."""
+    """Frame t's reading -> the full-size canonical rendering (RGB) of `canonical_codes`."""
+    code = canonical_codes(seen, t, frame)
+    return cv2.LUT(cv2.merge([code, code, code]), CODE_RGB.reshape(256, 1, 3))
+
+
+def canonical_codes(seen: Classified, t: int, frame: np.ndarray) -> np.ndarray:
+    """Frame t's reading -> the full-size canonical rendering as codes (indices into
+    `CODE_RGB`): the agent's classes (its largest region), objects where the smooth object
+    margin is positive (in the palette colour of the filtered hue), markers where the marker
+    margin is too; object and bin classes are background here. Hues are read only in the box
+    around the objects."""
     h, w = frame.shape[:2]
-    code = _upscaled(_one_agent(seen.classes[t]), h, w, smooth=False)
-    code[code == OBJECT] = 0
+    code = _upscaled(cv2.LUT(_one_agent(seen.classes[t]), CLASS_CODE), h, w, smooth=False)
     obj = _upscaled(seen.object_margin[t], h, w, smooth=True) > 0
     if obj.any():
         x, y, bw, bh = cv2.boundingRect(obj.view(np.uint8))
@@ -453,7 +461,18 @@ def canonical(seen: Classified, t: int, frame: np.ndarray) -> np.ndarray:
         code[box] = np.where(o, colours, code[box])
         marker = o & (_upscaled(seen.marker_margin[t], h, w, smooth=True)[box] > 0)
         code[box][marker] = MARKER
-    return cv2.LUT(cv2.merge([code, code, code]), CODE_RGB.reshape(256, 1, 3))
+    return code
+
+
+def detect_canonical(seen: Classified, frames: np.ndarray) -> tuple[FrameDetections, ...]:
+    """The detector's reading of every frame's canonical rendering. Renderings are clean, so
+    it reads their codes directly (`CodeDetector`); should the first look noisy to the
+    detector, which would median-filter it, the RGB renderings are read instead."""
+    if is_noisy(canonical(seen, 0, frames[0])):
+        rgb = IncrementalDetector()
+        return tuple(rgb.detect(canonical(seen, t, f)) for t, f in enumerate(frames))
+    detector = CodeDetector(CODE_RGB)
+    return tuple(detector.detect(canonical_codes(seen, t, f)) for t, f in enumerate(frames))
 
 
 STILL_PX = 3.0  # a track whose points all lie this close to their median never moved

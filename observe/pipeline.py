@@ -113,14 +113,14 @@ def detect_all(frames: np.ndarray, camera: CameraModel, perception: str,
                ) -> tuple[tuple[BinObservation, ...], tuple[FrameDetections, ...]]:
     """Bins and per-frame detections, by colour thresholds (`classic`) or on the canonical
     renderings of the learned segmenter (`learned`, torch imported only then)."""
-    detector = IncrementalDetector()
     if perception == "classic":
+        detector = IncrementalDetector()
         return detect_bins(frames[0], camera), tuple(detector.detect(f) for f in frames)
-    from observe.learned import bins_from_classes, canonical, classify, load_weights
+    from observe.learned import bins_from_classes, classify, detect_canonical, load_weights
 
     seen = classify(load_weights(weights, frames.shape[2], frames.shape[1]), frames)
     bins = bins_from_classes(seen.classes[0], frames[:15], camera)
-    return bins, tuple(detector.detect(canonical(seen, t, f)) for t, f in enumerate(frames))
+    return bins, detect_canonical(seen, frames)
 
 
 def drop_still_decoys(tracks: Tracks, frames: np.ndarray) -> Tracks:
