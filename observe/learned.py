@@ -355,45 +355,77 @@ def _quarter_logits(net: SegmenterNet, stem: tuple[torch.Tensor, torch.Tensor],
     return out.view(b, len(CLASSES), 2, 2, qh, qw)
 
 
+def classify(net: SegmenterNet, frames: np.ndarray, batch: int = BATCH_FRAMES) -> Classified:
+    """(T, H, W, 3) uint8 frames -> classes and margins at (ceil(H/2), ceil(W/2)), in batches
+    of `batch` frames. Torch runs on one thread here (`INFERENCE_THREADS`) and the caller's
+    setting is restored."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(INFERENCE_THREADS)
+    try:
+        with torch.inference_mode():
+            stem = _raw_stem(net)
+        parts = [_classify_batch(net, stem, frames[a : a + batch])
+                 for a in range(0, len(frames), batch)]
+    finally:
+        torch.set_num_threads(threads)
+    return Classified(*(np.concatenate([getattr(p, k) for p in parts])
+                        for k in ("classes", "object_margin", "marker_margin")))
+
+
+def _classify_batch(net: SegmenterNet, stem: tuple[torch.Tensor, torch.Tensor],
+                    frames: np.ndarray) -> Classified:
+    """One batch's classes and margins; the class reductions run plane by plane at quarter
+    resolution, before the sub-pixel shuffle."""
+    t_n, h, w, _ = frames.shape
+    shape = ((h + 1) // 2, (w + 1) // 2)
+    with torch.inference_mode():
+        q = _quarter_logits(net, stem, frames)
+        o, m = q[:, OBJECT], q[:, MARKER]
+        rest = q[:, NOT_OBJECT[0]].clone()
+        best_val, best = q[:, 0].clone(), torch.zeros(rest.shape, dtype=torch.uint8)
+        for k in range(1, len(CLASSES)):
+            if k in NOT_OBJECT:
+                torch.maximum(rest, q[:, k], out=rest)
+            best.masked_fill_(q[:, k] > best_val, k)  # the first of tied classes wins
+            torch.maximum(best_val, q[:, k], out=best_val)
+        return Classified(_half(best, *shape), _half(torch.maximum(o, m) - rest, *shape),
+                          _half(m - o, *shape))
+
+
+def detect_learned(net: SegmenterNet, frames: np.ndarray, camera: CameraModel,
+                   batch: int = BATCH_FRAMES
+                   ) -> tuple[tuple[BinObservation, ...], tuple[FrameDetections, ...]]:
+    """Bins and per-frame detections of (T, H, W, 3) frames through the segmenter: the
+    network classifies batches of `batch` frames on a second thread (torch on one thread
+    there, `INFERENCE_THREADS`) while this one reads the canonical renderings of the batches
+    already classified, so the two share two cores (torch and OpenCV release the GIL). The
+    batches and their order are fixed, so the outputs do not depend on the threads."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    with torch.inference_mode():
+        stem = _raw_stem(net)
+    starts = range(0, len(frames), batch)
+    pool = ThreadPoolExecutor(1, initializer=torch.set_num_threads,
+                              initargs=(INFERENCE_THREADS,))
+    try:
+        futures = [pool.submit(_classify_batch, net, stem, frames[a : a + batch])
+                   for a in starts]
+        first = futures[0].result()
+        bins = bins_from_classes(first.classes[0], frames[:15], camera)
+        read = _canonical_reader(first, frames[0])
+        out: list[FrameDetections] = []
+        for a, future in zip(starts, futures, strict=True):
+            seen = future.result()
+            out.extend(read(seen, k, frames[a + k]) for k in range(len(seen.classes)))
+    finally:
+        pool.shutdown(cancel_futures=True)
+    return bins, tuple(out)
+
+
 def _half(planes: torch.Tensor, h: int, w: int) -> np.ndarray:
     """(B, 2, 2, qh, qw) sub-pixel planes -> (B, h, w) half-resolution maps."""
     b, _, _, qh, qw = planes.shape
     return planes.permute(0, 3, 1, 4, 2).reshape(b, 2 * qh, 2 * qw)[:, :h, :w].numpy()
-
-
-def classify(net: SegmenterNet, frames: np.ndarray, batch: int = BATCH_FRAMES) -> Classified:
-    """(T, H, W, 3) uint8 frames -> classes and margins at (ceil(H/2), ceil(W/2)); the class
-    reductions run plane by plane at quarter resolution, before the sub-pixel shuffle. Torch
-    runs on one thread here (`INFERENCE_THREADS`) and the caller's setting is restored."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(INFERENCE_THREADS)
-    try:
-        return _classify(net, frames, batch)
-    finally:
-        torch.set_num_threads(threads)
-
-
-def _classify(net: SegmenterNet, frames: np.ndarray, batch: int) -> Classified:
-    t_n, h, w, _ = frames.shape
-    shape = (t_n, (h + 1) // 2, (w + 1) // 2)
-    classes = np.empty(shape, np.uint8)
-    obj, marker = np.empty(shape, np.float32), np.empty(shape, np.float32)
-    with torch.inference_mode():
-        stem = _raw_stem(net)
-        for a in range(0, t_n, batch):
-            q = _quarter_logits(net, stem, frames[a : a + batch])
-            o, m = q[:, OBJECT], q[:, MARKER]
-            rest = q[:, NOT_OBJECT[0]].clone()
-            best_val, best = q[:, 0].clone(), torch.zeros(rest.shape, dtype=torch.uint8)
-            for k in range(1, len(CLASSES)):
-                if k in NOT_OBJECT:
-                    torch.maximum(rest, q[:, k], out=rest)
-                best.masked_fill_(q[:, k] > best_val, k)  # the first of tied classes wins
-                torch.maximum(best_val, q[:, k], out=best_val)
-            obj[a : a + batch] = _half(torch.maximum(o, m) - rest, *shape[1:])
-            marker[a : a + batch] = _half(m - o, *shape[1:])
-            classes[a : a + batch] = _half(best, *shape[1:])
-    return Classified(classes, obj, marker)
 
 
 def _upscaled(half: np.ndarray, h: int, w: int, smooth: bool) -> np.ndarray:
@@ -464,15 +496,16 @@ def canonical_codes(seen: Classified, t: int, frame: np.ndarray) -> np.ndarray:
     return code
 
 
-def detect_canonical(seen: Classified, frames: np.ndarray) -> tuple[FrameDetections, ...]:
-    """The detector's reading of every frame's canonical rendering. Renderings are clean, so
-    it reads their codes directly (`CodeDetector`); should the first look noisy to the
-    detector, which would median-filter it, the RGB renderings are read instead."""
-    if is_noisy(canonical(seen, 0, frames[0])):
+def _canonical_reader(seen: Classified, frame: np.ndarray):
+    """A function (reading, t, frame) -> the detections on frame t's canonical rendering, for
+    an episode whose first reading and frame are given. Renderings are clean, so the detector
+    reads their codes directly (`CodeDetector`); should the first look noisy to the detector,
+    which would median-filter it, it reads the RGB renderings instead."""
+    if is_noisy(canonical(seen, 0, frame)):
         rgb = IncrementalDetector()
-        return tuple(rgb.detect(canonical(seen, t, f)) for t, f in enumerate(frames))
-    detector = CodeDetector(CODE_RGB)
-    return tuple(detector.detect(canonical_codes(seen, t, f)) for t, f in enumerate(frames))
+        return lambda s, t, f: rgb.detect(canonical(s, t, f))
+    codes = CodeDetector(CODE_RGB)
+    return lambda s, t, f: codes.detect(canonical_codes(s, t, f))
 
 
 STILL_PX = 3.0  # a track whose points all lie this close to their median never moved

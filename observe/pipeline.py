@@ -111,16 +111,15 @@ def choose_perception(first_frame: np.ndarray, perception: str) -> str:
 def detect_all(frames: np.ndarray, camera: CameraModel, perception: str,
                weights: Path | None = None
                ) -> tuple[tuple[BinObservation, ...], tuple[FrameDetections, ...]]:
-    """Bins and per-frame detections, by colour thresholds (`classic`) or on the canonical
-    renderings of the learned segmenter (`learned`, torch imported only then)."""
+    """Bins and per-frame detections, by colour thresholds (`classic`, one thread) or on the
+    canonical renderings of the learned segmenter (`learned`, torch imported only then; the
+    network runs on a second thread, `observe.learned.detect_learned`)."""
     if perception == "classic":
         detector = IncrementalDetector()
         return detect_bins(frames[0], camera), tuple(detector.detect(f) for f in frames)
-    from observe.learned import bins_from_classes, classify, detect_canonical, load_weights
+    from observe.learned import detect_learned, load_weights
 
-    seen = classify(load_weights(weights, frames.shape[2], frames.shape[1]), frames)
-    bins = bins_from_classes(seen.classes[0], frames[:15], camera)
-    return bins, detect_canonical(seen, frames)
+    return detect_learned(load_weights(weights, frames.shape[2], frames.shape[1]), frames, camera)
 
 
 def drop_still_decoys(tracks: Tracks, frames: np.ndarray) -> Tracks:
