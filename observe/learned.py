@@ -65,7 +65,6 @@ PAINT = np.array([SKY_RGB, SKY_RGB, MARKER_RGB, HAND_RGB, HAND_EDGE_RGB, (55, 55
 CODE_RGB = np.zeros((256, 3), np.uint8)
 CODE_RGB[: len(CLASSES)] = PAINT
 CODE_RGB[len(CLASSES) : len(CLASSES) + len(COLOURS)] = [PALETTE_RGB[c] for c in COLOURS]
-HUE_CODE = (len(CLASSES) + HUE_CLASS).astype(np.uint8)
 # Each class's code before objects are painted: objects and bins are background.
 CLASS_CODE = np.zeros(256, np.uint8)
 CLASS_CODE[: len(CLASSES)] = [0, 0, MARKER, PALM, FINGER, PUSHER, 0]
@@ -434,23 +433,25 @@ def _upscaled(half: np.ndarray, h: int, w: int, smooth: bool) -> np.ndarray:
     return cv2.resize(half, (2 * half.shape[1], 2 * half.shape[0]), interpolation=how)[:h, :w]
 
 
-def _region_colours(obj: np.ndarray, hue_code: np.ndarray) -> np.ndarray:
-    """Each connected object region in its majority palette colour, unless a second colour
-    holds more than `MIXED_REGION_FRAC` of it (two touching objects): then each pixel in the
-    one of those two that its hue has (the first where it has neither).
+def _region_colours(obj: np.ndarray, hue: np.ndarray) -> np.ndarray:
+    """The codes of the object pixels (`obj`'s true pixels in row-major order, whose OpenCV
+    hues are `hue`): each connected object region in its majority palette colour, unless a
+    second colour holds more than `MIXED_REGION_FRAC` of it (two touching objects): then
+    each pixel in the one of those two that its hue has (the first where it has neither).
     Noise pushes an outline's hue into the neighbouring colour, which would cut a fringe off
     as an object of its own."""
-    n, labels = cv2.connectedComponents(obj.astype(np.uint8), connectivity=8)
-    first = len(CLASSES)
-    hist = np.bincount((labels[obj] * len(COLOURS) + hue_code[obj] - first).ravel(),
+    n, labels = cv2.connectedComponents(obj.view(np.uint8), connectivity=8)
+    region, colour = labels[obj], HUE_CLASS[hue]
+    hist = np.bincount(region * len(COLOURS) + colour,
                        minlength=n * len(COLOURS)).reshape(n, len(COLOURS))
     ranked = np.argsort(hist, axis=1)
     top, second = ranked[:, -1], ranked[:, -2]
     mixed = hist[np.arange(n), second] > MIXED_REGION_FRAC * hist.sum(axis=1)
-    top_code = (first + top).astype(np.uint8)[labels]
-    second_code = (first + second).astype(np.uint8)[labels]
-    keep = mixed[labels] & (hue_code == second_code)
-    return np.where(keep, second_code, top_code)
+    first = len(CLASSES)
+    if not mixed.any():
+        return (first + top).astype(np.uint8)[region]
+    keep = mixed[region] & (colour == second[region])
+    return (first + np.where(keep, second[region], top[region])).astype(np.uint8)
 
 
 def _one_agent(classes: np.ndarray) -> np.ndarray:
@@ -489,10 +490,10 @@ def canonical_codes(seen: Classified, t: int, frame: np.ndarray) -> np.ndarray:
         box = (slice(y, y + bh), slice(x, x + bw))
         inner = (slice(y - y0, y - y0 + bh), slice(x - x0, x - x0 + bw))
         o = obj[box]
-        colours = _region_colours(o, cv2.LUT(hsv[inner][..., 0], HUE_CODE))
-        code[box] = np.where(o, colours, code[box])
+        painted = code[box]
+        painted[o] = _region_colours(o, hsv[inner][..., 0][o])
         marker = o & (_upscaled(seen.marker_margin[t], h, w, smooth=True)[box] > 0)
-        code[box][marker] = MARKER
+        painted[marker] = MARKER
     return code
 
 
