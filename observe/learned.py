@@ -458,12 +458,14 @@ def _one_agent(classes: np.ndarray) -> np.ndarray:
     """Classes with the agent (palm, finger, pusher) kept in its largest connected region
     only: stray agent pixels along an item's outline would make it look clipped by the
     hand."""
-    agent = (classes >= PALM) & (classes <= PUSHER)
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(agent.view(np.uint8), connectivity=8)
+    agent = cv2.inRange(classes, PALM, PUSHER)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(agent, connectivity=8)
     if n <= 2:
         return classes
     largest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    return np.where(agent & (labels != largest), 0, classes).astype(np.uint8)
+    out = classes.copy()
+    out[(labels != largest) & (agent != 0)] = 0
+    return out
 
 
 def canonical(seen: Classified, t: int, frame: np.ndarray) -> np.ndarray:
