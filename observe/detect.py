@@ -76,11 +76,12 @@ def _wrap_quarter(angle_rad: float) -> float:
 
 
 def _measure(filled: np.ndarray, obj: np.ndarray, x0: int, y0: int, colour: str,
-             partial: bool, shape: str | None = None) -> Detection:
+             partial: bool, shape: str | None = None, blob: Blob | None = None,
+             edge_px: np.ndarray | None = None) -> Detection:
     """One object from its filled mask (marker included) and its object-pixel mask (ROI at
-    x0, y0); `shape` when known, else classified. A block's angle and its squareness come
-    from the complex moment sum((z - c)^4), whose argument turns four times as fast as the
-    square."""
+    x0, y0); `shape` when known, else classified; `blob` and `edge_px` are passed on. A
+    block's angle and its squareness come from the complex moment sum((z - c)^4), whose
+    argument turns four times as fast as the square."""
     m = cv2.moments(filled, True)
     area = m["m00"]
     cx, cy = m["m10"] / area, m["m01"] / area
@@ -89,7 +90,7 @@ def _measure(filled: np.ndarray, obj: np.ndarray, x0: int, y0: int, colour: str,
     has_marker = mm["m00"] >= 2
     ys, xs = np.nonzero(filled)
     z = (xs - cx) + 1j * (ys - cy)
-    c40 = complex(np.sum((z * z) ** 2))
+    c40 = complex(((z * z) ** 2).sum())
     squareness = abs(c40) / area**3  # 1/60 for a square, 0 for a disc
     marker_xy = None
     if shape is None:
@@ -109,12 +110,13 @@ def _measure(filled: np.ndarray, obj: np.ndarray, x0: int, y0: int, colour: str,
         )
     bx, by, bw, bh = cv2.boundingRect(filled)
     return Detection(colour, shape, (cx + x0, cy + y0), angle, size, area,
-                     (bx + x0, by + y0, bw, bh), partial, marker_xy)
+                     (bx + x0, by + y0, bw, bh), partial, marker_xy, edge_px, blob)
 
 
 def _split(filled: np.ndarray, obj: np.ndarray, x0: int, y0: int, colour: str,
-           partial: bool) -> list[Detection]:
-    """Split a blob of touching same-colour objects at its distance-transform peaks."""
+           partial: bool, blob: Blob | None = None) -> list[Detection]:
+    """Split a blob of touching same-colour objects at its distance-transform peaks; each
+    part keeps `blob`."""
     # scipy's exact transform: OpenCV 5's DIST_MASK_PRECISE differs in the last bits from call
     # to call, which moves tied peaks and breaks "same frames, same detections".
     dt = ndimage.distance_transform_edt(filled > 0).astype(np.float32)
@@ -129,7 +131,7 @@ def _split(filled: np.ndarray, obj: np.ndarray, x0: int, y0: int, colour: str,
         seeds.append((float(px), float(py), float(peak)))
         work[(xx - px) ** 2 + (yy - py) ** 2 <= (1.42 * peak + 0.5) ** 2] = 0
     if len(seeds) < 2:
-        return [_measure(filled, obj, x0, y0, colour, partial)]
+        return [_measure(filled, obj, x0, y0, colour, partial, blob=blob)]
     ys, xs = np.nonzero(filled)
     s = np.array(seeds)
     cost = np.hypot(xs[:, None] - s[None, :, 0], ys[:, None] - s[None, :, 1]) - s[None, :, 2]
@@ -138,7 +140,8 @@ def _split(filled: np.ndarray, obj: np.ndarray, x0: int, y0: int, colour: str,
     for k in range(len(seeds)):
         part = np.zeros_like(filled)
         part[ys[owner == k], xs[owner == k]] = 255
-        out.append(_measure(part, cv2.bitwise_and(part, obj), x0, y0, colour, partial))
+        out.append(_measure(part, cv2.bitwise_and(part, obj), x0, y0, colour, partial,
+                            blob=blob))
     return out
 
 
@@ -183,7 +186,7 @@ def split_blob(blob: Blob, seeds: Sequence[ShapeSeed]) -> list[Detection]:
             cx[k], cy[k] = x[sel].mean(), y[sel].mean()
             if block[k]:
                 z = (x[sel] - cx[k]) + 1j * (y[sel] - cy[k])
-                c40 = complex(np.sum((z * z) ** 2))
+                c40 = complex(((z * z) ** 2).sum())
                 phi[k] = (math.atan2(c40.imag, c40.real) - math.pi) / 4.0
     out = []
     for k, seed in enumerate(seeds):
@@ -191,14 +194,13 @@ def split_blob(blob: Blob, seeds: Sequence[ShapeSeed]) -> list[Detection]:
         part[ys[owner == k], xs[owner == k]] = 255
         if cv2.countNonZero(part) < MIN_OBJECT_AREA_PX:
             continue
-        det = _measure(part, cv2.bitwise_and(part, blob.obj_mask), blob.x0, blob.y0,
-                       blob.colour, blob.partial, seed.shape)
         edge = None
         if blob.edge_ok is not None:
             contour = max(cv2.findContours(part, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[0],
                           key=len)
             edge = _edge(contour, blob.edge_ok, blob, cv2.subtract(blob.mask, part))
-        out.append(replace(det, blob=blob, edge_px=edge))
+        out.append(_measure(part, cv2.bitwise_and(part, blob.obj_mask), blob.x0, blob.y0,
+                            blob.colour, blob.partial, seed.shape, blob, edge))
     return out
 
 
@@ -385,17 +387,16 @@ class Detector:
                 blob = Blob(colour, mask, ps, x + ox, y + oy, pc + (x + ox, y + oy),
                             float(cv2.countNonZero(mask)), edge_ok if partial else None)
                 if not partial:
-                    out.extend(replace(d, blob=blob) for d in
-                               self._one_or_many(pf, ps, x + ox, y + oy, colour, pc))
+                    out.extend(self._one_or_many(pf, ps, x + ox, y + oy, colour, pc, blob))
                     continue
-                det = _measure(pf, ps, x + ox, y + oy, colour, True)
-                out.append(replace(det, edge_px=_edge(pc, edge_ok, blob), blob=blob))
+                out.append(_measure(pf, ps, x + ox, y + oy, colour, True, blob=blob,
+                                    edge_px=_edge(pc, edge_ok, blob)))
         return _merge_fragments(out)
 
-    def _one_or_many(self, filled, sub, x0, y0, colour, contour) -> list[Detection]:
+    def _one_or_many(self, filled, sub, x0, y0, colour, contour, blob) -> list[Detection]:
         if _is_single(contour, cv2.countNonZero(filled)):
-            return [_measure(filled, sub, x0, y0, colour, False)]
-        return _split(filled, sub, x0, y0, colour, False)
+            return [_measure(filled, sub, x0, y0, colour, False, blob=blob)]
+        return _split(filled, sub, x0, y0, colour, False, blob)
 
     def _agent(self, hsv: np.ndarray, offset: tuple[int, int]
                ) -> tuple[Detection | None, np.ndarray | None]:
