@@ -12,22 +12,29 @@ import pytest
 import torch
 
 from imitate.cli import main
+from observe.detect import CodeDetector, IncrementalDetector
 from observe.learned import (
     BIN,
     CLASSES,
+    CODE_RGB,
     OBJECT,
     TrainConfig,
     TrainingSet,
     WeightsError,
+    bins_from_classes,
+    canonical,
+    canonical_codes,
     class_map,
     classify,
     default_weights_path,
+    detect_learned,
     load_weights,
     save_weights,
     train_segmenter,
 )
 from observe.pipeline import detect_all
 from world.demonstrator import demonstration_script
+from world.errors import ImitateError
 from world.episode import run_episode
 from world.generate import generate_scene
 from world.visuals import with_visuals
@@ -107,6 +114,44 @@ def test_shipped_weights_find_the_items_of_a_hard_frame(hard_data):
     near = [np.min(np.hypot(*(found - p).T)) for p in truth]
     assert max(near) < 2.0
     assert len(found) == len(truth)  # the distractors are not objects
+
+
+def _same_detections(a, b) -> bool:
+    """Frame detections equal field by field, outline points included."""
+    return a == b and all(
+        (p.edge_px is None) == (q.edge_px is None)
+        and (p.edge_px is None or np.array_equal(p.edge_px, q.edge_px))
+        for fa, fb in zip(a, b, strict=True) for p, q in zip(fa.objects, fb.objects, strict=True))
+
+
+def test_the_detector_reads_the_codes_as_it_reads_the_rgb_rendering(hard_data):
+    """`CodeDetector` on the canonical codes finds what the detector finds on the RGB
+    renderings they stand for, outline points and partial flags included."""
+    _, episode, _ = hard_data
+    frames = episode.frames
+    seen = classify(load_weights(None, 400, 250), frames)
+    codes, rgb = CodeDetector(CODE_RGB), IncrementalDetector()
+    a = tuple(codes.detect(canonical_codes(seen, t, f)) for t, f in enumerate(frames))
+    b = tuple(rgb.detect(canonical(seen, t, f)) for t, f in enumerate(frames))
+    assert sum(len(fd.objects) for fd in a) >= 3 * len(frames)
+    assert _same_detections(a, b)
+    with pytest.raises(ImitateError, match="code frame"):
+        CodeDetector(CODE_RGB).detect(frames[0])
+
+
+def test_the_network_thread_changes_no_detection(hard_data):
+    """The network runs a batch ahead on a second thread: the bins and detections equal those
+    of classifying every frame first and reading them after, for any batch size."""
+    _, episode, _ = hard_data
+    frames, camera = episode.frames, episode.camera
+    net = load_weights(None, 400, 250)
+    for batch in (8, 3):
+        seen = classify(net, frames, batch)
+        read_codes = CodeDetector(CODE_RGB)
+        one = tuple(read_codes.detect(canonical_codes(seen, t, f)) for t, f in enumerate(frames))
+        bins, dets = detect_learned(net, frames, camera, batch)
+        assert bins == bins_from_classes(seen.classes[0], frames[:15], camera)
+        assert _same_detections(dets, one)
 
 
 def test_bad_weights_on_the_command_line(tmp_path: Path, capsys):
