@@ -46,12 +46,12 @@ from world.visuals import visuals_preset, with_visuals
 
 CLASSES = ("background", "object", "marker", "palm", "finger", "pusher", "bin")
 OBJECT, MARKER, PALM, FINGER, PUSHER, BIN = range(1, len(CLASSES))
-NOT_OBJECT = [0, PALM, FINGER, PUSHER, BIN]
+NOT_OBJECT = [0, PALM, FINGER, PUSHER, BIN]  # background, then every class from PALM on
 FORMAT = "imitate.segmenter"
 VERSION = 1
 DEFAULT_WEIGHTS = "segmenter.pt"
 MIN_EPISODES = len(TASKS)
-BATCH_FRAMES = 8  # a batch's activations stay in cache
+BATCH_FRAMES = 16  # fastest per frame on this CPU; fewer calls into torch per frame
 # The network's 16-channel convolutions are too small to split across threads: a second
 # thread costs more CPU than it saves, and wall time too where other jobs share the cores.
 INFERENCE_THREADS = 1
@@ -373,20 +373,16 @@ def classify(net: SegmenterNet, frames: np.ndarray, batch: int = BATCH_FRAMES) -
 
 def _classify_batch(net: SegmenterNet, stem: tuple[torch.Tensor, torch.Tensor],
                     frames: np.ndarray) -> Classified:
-    """One batch's classes and margins; the class reductions run plane by plane at quarter
-    resolution, before the sub-pixel shuffle."""
+    """One batch's classes and margins; the reductions over the class planes run at quarter
+    resolution, before the sub-pixel shuffle, in few calls into torch (each takes the GIL,
+    which the detector's thread holds between its OpenCV calls)."""
     t_n, h, w, _ = frames.shape
     shape = ((h + 1) // 2, (w + 1) // 2)
     with torch.inference_mode():
         q = _quarter_logits(net, stem, frames)
         o, m = q[:, OBJECT], q[:, MARKER]
-        rest = q[:, NOT_OBJECT[0]].clone()
-        best_val, best = q[:, 0].clone(), torch.zeros(rest.shape, dtype=torch.uint8)
-        for k in range(1, len(CLASSES)):
-            if k in NOT_OBJECT:
-                torch.maximum(rest, q[:, k], out=rest)
-            best.masked_fill_(q[:, k] > best_val, k)  # the first of tied classes wins
-            torch.maximum(best_val, q[:, k], out=best_val)
+        best = q.max(dim=1).indices.to(torch.uint8)  # the first of tied classes wins
+        rest = torch.maximum(q[:, NOT_OBJECT[0]], q[:, PALM:].amax(dim=1))
         return Classified(_half(best, *shape), _half(torch.maximum(o, m) - rest, *shape),
                           _half(m - o, *shape))
 
