@@ -1,8 +1,10 @@
 """Speed benchmarks for `imitate bench`. Each entry of `BENCHMARKS` maps a key to a function
 `(quick: bool) -> float`; a later stage adds its figure with one line there.
 
-Everything runs single-threaded (`single_thread()` pins OpenCV to one thread; a benchmark
-that uses torch also calls `torch.set_num_threads(1)`), so the figures are per core.
+Each library runs single-threaded (`single_thread()` pins OpenCV to one thread; a benchmark
+that uses torch also calls `torch.set_num_threads(1)`), so the figures are per core, but for
+the keys whose docstring says otherwise: `generate_fps` (2 workers) and
+`perception_learned_fps` (the network on a second thread).
 """
 
 from __future__ import annotations

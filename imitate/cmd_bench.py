@@ -14,8 +14,9 @@ from imitate.bench import BENCHMARKS, run_benchmarks
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "bench",
-        help="measure speed figures (frames/s etc.), single-threaded",
-        description="Run the speed benchmarks on one core and print their figures.",
+        help="measure speed figures (frames/s etc.), one core each",
+        description="Run the speed benchmarks and print their figures: one core each, but "
+        "generate_fps (2 workers) and perception_learned_fps (2 threads).",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--quick", action="store_true",

@@ -1,5 +1,6 @@
 """`perception_fps` and `perception_learned_fps`: detection and tracking speed, default
-resolution, 10 objects, one core (the learned one on `hard` frames, torch on one thread)."""
+resolution, 10 objects; the classic one on one core, the learned one (on `hard` frames) on
+two: the network on a second thread beside the detector, torch and OpenCV one thread each."""
 
 from __future__ import annotations
 
@@ -38,9 +39,10 @@ def perception_fps(quick: bool) -> float:
 
 
 def perception_learned_fps(quick: bool) -> float:
-    """Frames/s of the learned segmentation (network in batches, canonical renderings, the
-    detector on them) plus tracking, over a `hard` demonstration's frames; best of 3 runs (1
-    when quick, on its first frames)."""
+    """Frames/s of the learned segmentation (network in batches on a second thread, the
+    detector reading the canonical renderings of the batches done) plus tracking, over a
+    `hard` demonstration's frames: two cores (`taskset -c 0` gives the one-core figure); best
+    of 3 runs (1 when quick, on its first frames)."""
     import torch
 
     cv2.setNumThreads(1)
