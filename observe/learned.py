@@ -20,6 +20,9 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
+from collections.abc import Iterator
+from contextlib import closing
 from dataclasses import asdict, dataclass
 from importlib import resources
 from pathlib import Path
@@ -387,34 +390,58 @@ def _classify_batch(net: SegmenterNet, stem: tuple[torch.Tensor, torch.Tensor],
                           _half(m - o, *shape))
 
 
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity where the OS tells it)."""
+    affinity = getattr(os, "sched_getaffinity", None)
+    return len(affinity(0)) if affinity is not None else os.cpu_count() or 1
+
+
 def detect_learned(net: SegmenterNet, frames: np.ndarray, camera: CameraModel,
                    batch: int = BATCH_FRAMES
                    ) -> tuple[tuple[BinObservation, ...], tuple[FrameDetections, ...]]:
     """Bins and per-frame detections of (T, H, W, 3) frames through the segmenter: the
-    network classifies batches of `batch` frames on a second thread (torch on one thread
-    there, `INFERENCE_THREADS`) while this one reads the canonical renderings of the batches
-    already classified, so the two share two cores (torch and OpenCV release the GIL). The
-    batches and their order are fixed, so the outputs do not depend on the threads."""
+    network classifies batches of `batch` frames (`_classified_batches`) while this thread
+    reads the canonical renderings of the batches already classified."""
+    out: list[FrameDetections] = []
+    with closing(_classified_batches(net, frames, batch, usable_cores() >= 2)) as batches:
+        for a, seen in batches:
+            if a == 0:
+                bins = bins_from_classes(seen.classes[0], frames[:15], camera)
+                read = _canonical_reader(seen, frames[0])
+            out.extend(read(seen, k, frames[a + k]) for k in range(len(seen.classes)))
+    return bins, tuple(out)
+
+
+def _classified_batches(net: SegmenterNet, frames: np.ndarray, batch: int,
+                        second_thread: bool) -> Iterator[tuple[int, Classified]]:
+    """(first frame, reading) of each batch of `batch` frames, in order. With
+    `second_thread` the network runs ahead on a thread of its own, so it and the caller's
+    work share two cores (torch and OpenCV release the GIL); else in turn with the caller.
+    Torch runs on one thread either way (`INFERENCE_THREADS`; the caller's setting is
+    restored). The batches are the same either way, and so are the outputs."""
     from concurrent.futures import ThreadPoolExecutor
 
     with torch.inference_mode():
         stem = _raw_stem(net)
     starts = range(0, len(frames), batch)
+    if not second_thread:
+        threads = torch.get_num_threads()
+        torch.set_num_threads(INFERENCE_THREADS)
+        try:
+            for a in starts:
+                yield a, _classify_batch(net, stem, frames[a : a + batch])
+        finally:
+            torch.set_num_threads(threads)
+        return
     pool = ThreadPoolExecutor(1, initializer=torch.set_num_threads,
                               initargs=(INFERENCE_THREADS,))
     try:
         futures = [pool.submit(_classify_batch, net, stem, frames[a : a + batch])
                    for a in starts]
-        first = futures[0].result()
-        bins = bins_from_classes(first.classes[0], frames[:15], camera)
-        read = _canonical_reader(first, frames[0])
-        out: list[FrameDetections] = []
         for a, future in zip(starts, futures, strict=True):
-            seen = future.result()
-            out.extend(read(seen, k, frames[a + k]) for k in range(len(seen.classes)))
+            yield a, future.result()
     finally:
         pool.shutdown(cancel_futures=True)
-    return bins, tuple(out)
 
 
 def _half(planes: torch.Tensor, h: int, w: int) -> np.ndarray:

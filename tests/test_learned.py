@@ -139,19 +139,25 @@ def test_the_detector_reads_the_codes_as_it_reads_the_rgb_rendering(hard_data):
         CodeDetector(CODE_RGB).detect(frames[0])
 
 
-def test_the_network_thread_changes_no_detection(hard_data):
-    """The network runs a batch ahead on a second thread: the bins and detections equal those
-    of classifying every frame first and reading them after, for any batch size."""
+def test_the_network_thread_changes_no_detection(hard_data, monkeypatch):
+    """The network runs a batch ahead on a second thread (on one core, in turn): the bins and
+    detections equal those of classifying every frame first and reading them after, for any
+    batch size; torch's thread count is the caller's after."""
+    import observe.learned
+
     _, episode, _ = hard_data
     frames, camera = episode.frames, episode.camera
     net = load_weights(None, 400, 250)
-    for batch in (8, 3):
+    threads = torch.get_num_threads()
+    for cores, batch in ((2, 8), (2, 3), (1, 8)):
+        monkeypatch.setattr(observe.learned, "usable_cores", lambda n=cores: n)
         seen = classify(net, frames, batch)
         read_codes = CodeDetector(CODE_RGB)
         one = tuple(read_codes.detect(canonical_codes(seen, t, f)) for t, f in enumerate(frames))
         bins, dets = detect_learned(net, frames, camera, batch)
         assert bins == bins_from_classes(seen.classes[0], frames[:15], camera)
         assert _same_detections(dets, one)
+        assert torch.get_num_threads() == threads
 
 
 def test_bad_weights_on_the_command_line(tmp_path: Path, capsys):
