@@ -379,7 +379,7 @@ def _classify_batch(net: SegmenterNet, stem: tuple[torch.Tensor, torch.Tensor],
     """One batch's classes and margins; the reductions over the class planes run at quarter
     resolution, before the sub-pixel shuffle, in few calls into torch (each takes the GIL,
     which the detector's thread holds between its OpenCV calls)."""
-    t_n, h, w, _ = frames.shape
+    h, w = frames.shape[1:3]
     shape = ((h + 1) // 2, (w + 1) // 2)
     with torch.inference_mode():
         q = _quarter_logits(net, stem, frames)

@@ -34,8 +34,8 @@ from observe.learned import (
 )
 from observe.pipeline import detect_all
 from world.demonstrator import demonstration_script
-from world.errors import ImitateError
 from world.episode import run_episode
+from world.errors import ImitateError
 from world.generate import generate_scene
 from world.visuals import with_visuals
 
