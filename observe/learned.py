@@ -1,5 +1,6 @@
 """A learned segmenter (torch): camera frames -> per-pixel classes -> a canonical rendering in
-the renderer's own flat colours, which the classic detector then reads as a clean frame.
+the renderer's own flat colours, which the classic detector then reads as a clean frame (as
+colour codes, `observe.detect.CodeDetector`, the network a batch ahead on a second thread).
 
 The network tells figure from ground (object, ball marker, hand palm and fingers, pusher, bin
 fill, background); an object pixel's colour is the palette hue of the box-filtered frame
@@ -55,8 +56,9 @@ VERSION = 1
 DEFAULT_WEIGHTS = "segmenter.pt"
 MIN_EPISODES = len(TASKS)
 BATCH_FRAMES = 16  # fastest per frame on this CPU; fewer calls into torch per frame
-# The network's 16-channel convolutions are too small to split across threads: a second
-# thread costs more CPU than it saves, and wall time too where other jobs share the cores.
+# Torch's own threads: the network's 16-channel convolutions are too small to split across
+# threads (a second costs more CPU than it saves); the second core runs the network beside
+# the detector instead (`detect_learned`).
 INFERENCE_THREADS = 1
 HUE_BLUR_PX = 5  # box filter before reading an object pixel's hue: noise averages out
 MIXED_REGION_FRAC = 0.3
