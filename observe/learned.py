@@ -1,5 +1,6 @@
 """A learned segmenter (torch): camera frames -> per-pixel classes -> a canonical rendering in
-the renderer's own flat colours, which the classic detector then reads as a clean frame.
+the renderer's own flat colours, which the classic detector then reads as a clean frame (as
+colour codes, `observe.detect.CodeDetector`, the network a batch ahead on a second thread).
 
 The network tells figure from ground (object, ball marker, hand palm and fingers, pusher, bin
 fill, background); an object pixel's colour is the palette hue of the box-filtered frame
@@ -20,6 +21,9 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
+from collections.abc import Iterator
+from contextlib import closing
 from dataclasses import asdict, dataclass
 from importlib import resources
 from pathlib import Path
@@ -31,8 +35,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from observe.detect import HUE_CLASS, detect_bins
-from observe.records import BinObservation, Tracks
+from observe.detect import HUE_CLASS, CodeDetector, IncrementalDetector, detect_bins, is_noisy
+from observe.records import BinObservation, FrameDetections, Tracks
 from world.camera import CameraModel
 from world.demonstrator import run_demonstration
 from world.errors import ImitateError, SceneError
@@ -46,14 +50,15 @@ from world.visuals import visuals_preset, with_visuals
 
 CLASSES = ("background", "object", "marker", "palm", "finger", "pusher", "bin")
 OBJECT, MARKER, PALM, FINGER, PUSHER, BIN = range(1, len(CLASSES))
-NOT_OBJECT = [0, PALM, FINGER, PUSHER, BIN]
+NOT_OBJECT = [0, PALM, FINGER, PUSHER, BIN]  # background, then every class from PALM on
 FORMAT = "imitate.segmenter"
 VERSION = 1
 DEFAULT_WEIGHTS = "segmenter.pt"
 MIN_EPISODES = len(TASKS)
-BATCH_FRAMES = 8  # a batch's activations stay in cache
-# The network's 16-channel convolutions are too small to split across threads: a second
-# thread costs more CPU than it saves, and wall time too where other jobs share the cores.
+BATCH_FRAMES = 16  # fastest per frame on this CPU; fewer calls into torch per frame
+# Torch's own threads: the network's 16-channel convolutions are too small to split across
+# threads (a second costs more CPU than it saves); the second core runs the network beside
+# the detector instead (`detect_learned`).
 INFERENCE_THREADS = 1
 HUE_BLUR_PX = 5  # box filter before reading an object pixel's hue: noise averages out
 MIXED_REGION_FRAC = 0.3
@@ -65,7 +70,9 @@ PAINT = np.array([SKY_RGB, SKY_RGB, MARKER_RGB, HAND_RGB, HAND_EDGE_RGB, (55, 55
 CODE_RGB = np.zeros((256, 3), np.uint8)
 CODE_RGB[: len(CLASSES)] = PAINT
 CODE_RGB[len(CLASSES) : len(CLASSES) + len(COLOURS)] = [PALETTE_RGB[c] for c in COLOURS]
-HUE_CODE = (len(CLASSES) + HUE_CLASS).astype(np.uint8)
+# Each class's code before objects are painted: objects and bins are background.
+CLASS_CODE = np.zeros(256, np.uint8)
+CLASS_CODE[: len(CLASSES)] = [0, 0, MARKER, PALM, FINGER, PUSHER, 0]
 
 
 class WeightsError(ImitateError):
@@ -352,45 +359,97 @@ def _quarter_logits(net: SegmenterNet, stem: tuple[torch.Tensor, torch.Tensor],
     return out.view(b, len(CLASSES), 2, 2, qh, qw)
 
 
+def classify(net: SegmenterNet, frames: np.ndarray, batch: int = BATCH_FRAMES) -> Classified:
+    """(T, H, W, 3) uint8 frames -> classes and margins at (ceil(H/2), ceil(W/2)), in batches
+    of `batch` frames. Torch runs on one thread here (`INFERENCE_THREADS`) and the caller's
+    setting is restored."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(INFERENCE_THREADS)
+    try:
+        with torch.inference_mode():
+            stem = _raw_stem(net)
+        parts = [_classify_batch(net, stem, frames[a : a + batch])
+                 for a in range(0, len(frames), batch)]
+    finally:
+        torch.set_num_threads(threads)
+    return Classified(*(np.concatenate([getattr(p, k) for p in parts])
+                        for k in ("classes", "object_margin", "marker_margin")))
+
+
+def _classify_batch(net: SegmenterNet, stem: tuple[torch.Tensor, torch.Tensor],
+                    frames: np.ndarray) -> Classified:
+    """One batch's classes and margins; the reductions over the class planes run at quarter
+    resolution, before the sub-pixel shuffle, in few calls into torch (each takes the GIL,
+    which the detector's thread holds between its OpenCV calls)."""
+    h, w = frames.shape[1:3]
+    shape = ((h + 1) // 2, (w + 1) // 2)
+    with torch.inference_mode():
+        q = _quarter_logits(net, stem, frames)
+        o, m = q[:, OBJECT], q[:, MARKER]
+        best = q.max(dim=1).indices.to(torch.uint8)  # the first of tied classes wins
+        rest = torch.maximum(q[:, NOT_OBJECT[0]], q[:, PALM:].amax(dim=1))
+        return Classified(_half(best, *shape), _half(torch.maximum(o, m) - rest, *shape),
+                          _half(m - o, *shape))
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity where the OS tells it)."""
+    affinity = getattr(os, "sched_getaffinity", None)
+    return len(affinity(0)) if affinity is not None else os.cpu_count() or 1
+
+
+def detect_learned(net: SegmenterNet, frames: np.ndarray, camera: CameraModel,
+                   batch: int = BATCH_FRAMES
+                   ) -> tuple[tuple[BinObservation, ...], tuple[FrameDetections, ...]]:
+    """Bins and per-frame detections of (T, H, W, 3) frames through the segmenter: the
+    network classifies batches of `batch` frames (`_classified_batches`) while this thread
+    reads the canonical renderings of the batches already classified."""
+    out: list[FrameDetections] = []
+    with closing(_classified_batches(net, frames, batch, usable_cores() >= 2)) as batches:
+        for a, seen in batches:
+            if a == 0:
+                bins = bins_from_classes(seen.classes[0], frames[:15], camera)
+                read = _canonical_reader(seen, frames[0])
+            out.extend(read(seen, k, frames[a + k]) for k in range(len(seen.classes)))
+    return bins, tuple(out)
+
+
+def _classified_batches(net: SegmenterNet, frames: np.ndarray, batch: int,
+                        second_thread: bool) -> Iterator[tuple[int, Classified]]:
+    """(first frame, reading) of each batch of `batch` frames, in order. With
+    `second_thread` the network runs ahead on a thread of its own, so it and the caller's
+    work share two cores (torch and OpenCV release the GIL); else in turn with the caller.
+    Torch runs on one thread either way (`INFERENCE_THREADS`; the caller's setting is
+    restored). The batches are the same either way, and so are the outputs."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    with torch.inference_mode():
+        stem = _raw_stem(net)
+    starts = range(0, len(frames), batch)
+    if not second_thread:
+        threads = torch.get_num_threads()
+        torch.set_num_threads(INFERENCE_THREADS)
+        try:
+            for a in starts:
+                yield a, _classify_batch(net, stem, frames[a : a + batch])
+        finally:
+            torch.set_num_threads(threads)
+        return
+    pool = ThreadPoolExecutor(1, initializer=torch.set_num_threads,
+                              initargs=(INFERENCE_THREADS,))
+    try:
+        futures = [pool.submit(_classify_batch, net, stem, frames[a : a + batch])
+                   for a in starts]
+        for a, future in zip(starts, futures, strict=True):
+            yield a, future.result()
+    finally:
+        pool.shutdown(cancel_futures=True)
+
+
 def _half(planes: torch.Tensor, h: int, w: int) -> np.ndarray:
     """(B, 2, 2, qh, qw) sub-pixel planes -> (B, h, w) half-resolution maps."""
     b, _, _, qh, qw = planes.shape
     return planes.permute(0, 3, 1, 4, 2).reshape(b, 2 * qh, 2 * qw)[:, :h, :w].numpy()
-
-
-def classify(net: SegmenterNet, frames: np.ndarray, batch: int = BATCH_FRAMES) -> Classified:
-    """(T, H, W, 3) uint8 frames -> classes and margins at (ceil(H/2), ceil(W/2)); the class
-    reductions run plane by plane at quarter resolution, before the sub-pixel shuffle. Torch
-    runs on one thread here (`INFERENCE_THREADS`) and the caller's setting is restored."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(INFERENCE_THREADS)
-    try:
-        return _classify(net, frames, batch)
-    finally:
-        torch.set_num_threads(threads)
-
-
-def _classify(net: SegmenterNet, frames: np.ndarray, batch: int) -> Classified:
-    t_n, h, w, _ = frames.shape
-    shape = (t_n, (h + 1) // 2, (w + 1) // 2)
-    classes = np.empty(shape, np.uint8)
-    obj, marker = np.empty(shape, np.float32), np.empty(shape, np.float32)
-    with torch.inference_mode():
-        stem = _raw_stem(net)
-        for a in range(0, t_n, batch):
-            q = _quarter_logits(net, stem, frames[a : a + batch])
-            o, m = q[:, OBJECT], q[:, MARKER]
-            rest = q[:, NOT_OBJECT[0]].clone()
-            best_val, best = q[:, 0].clone(), torch.zeros(rest.shape, dtype=torch.uint8)
-            for k in range(1, len(CLASSES)):
-                if k in NOT_OBJECT:
-                    torch.maximum(rest, q[:, k], out=rest)
-                best.masked_fill_(q[:, k] > best_val, k)  # the first of tied classes wins
-                torch.maximum(best_val, q[:, k], out=best_val)
-            obj[a : a + batch] = _half(torch.maximum(o, m) - rest, *shape[1:])
-            marker[a : a + batch] = _half(m - o, *shape[1:])
-            classes[a : a + batch] = _half(best, *shape[1:])
-    return Classified(classes, obj, marker)
 
 
 def _upscaled(half: np.ndarray, h: int, w: int, smooth: bool) -> np.ndarray:
@@ -399,46 +458,55 @@ def _upscaled(half: np.ndarray, h: int, w: int, smooth: bool) -> np.ndarray:
     return cv2.resize(half, (2 * half.shape[1], 2 * half.shape[0]), interpolation=how)[:h, :w]
 
 
-def _region_colours(obj: np.ndarray, hue_code: np.ndarray) -> np.ndarray:
-    """Each connected object region in its majority palette colour, unless a second colour
-    holds more than `MIXED_REGION_FRAC` of it (two touching objects): then each pixel in the
-    one of those two that its hue has (the first where it has neither).
+def _region_colours(obj: np.ndarray, hue: np.ndarray) -> np.ndarray:
+    """The codes of the object pixels (`obj`'s true pixels in row-major order, whose OpenCV
+    hues are `hue`): each connected object region in its majority palette colour, unless a
+    second colour holds more than `MIXED_REGION_FRAC` of it (two touching objects): then
+    each pixel in the one of those two that its hue has (the first where it has neither).
     Noise pushes an outline's hue into the neighbouring colour, which would cut a fringe off
     as an object of its own."""
-    n, labels = cv2.connectedComponents(obj.astype(np.uint8), connectivity=8)
-    first = len(CLASSES)
-    hist = np.bincount((labels[obj] * len(COLOURS) + hue_code[obj] - first).ravel(),
+    n, labels = cv2.connectedComponents(obj.view(np.uint8), connectivity=8)
+    region, colour = labels[obj], HUE_CLASS[hue]
+    hist = np.bincount(region * len(COLOURS) + colour,
                        minlength=n * len(COLOURS)).reshape(n, len(COLOURS))
     ranked = np.argsort(hist, axis=1)
     top, second = ranked[:, -1], ranked[:, -2]
     mixed = hist[np.arange(n), second] > MIXED_REGION_FRAC * hist.sum(axis=1)
-    top_code = (first + top).astype(np.uint8)[labels]
-    second_code = (first + second).astype(np.uint8)[labels]
-    keep = mixed[labels] & (hue_code == second_code)
-    return np.where(keep, second_code, top_code)
+    first = len(CLASSES)
+    if not mixed.any():
+        return (first + top).astype(np.uint8)[region]
+    keep = mixed[region] & (colour == second[region])
+    return (first + np.where(keep, second[region], top[region])).astype(np.uint8)
 
 
 def _one_agent(classes: np.ndarray) -> np.ndarray:
     """Classes with the agent (palm, finger, pusher) kept in its largest connected region
     only: stray agent pixels along an item's outline would make it look clipped by the
     hand."""
-    agent = (classes >= PALM) & (classes <= PUSHER)
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(agent.view(np.uint8), connectivity=8)
+    agent = cv2.inRange(classes, PALM, PUSHER)
+    n, labels = cv2.connectedComponents(agent, connectivity=8)  # 3x faster than with stats
     if n <= 2:
         return classes
-    largest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    return np.where(agent & (labels != largest), 0, classes).astype(np.uint8)
+    largest = 1 + int(np.argmax(np.bincount(labels.ravel(), minlength=n)[1:]))
+    out = classes.copy()
+    out[(labels != largest) & (agent != 0)] = 0
+    return out
 
 
 def canonical(seen: Classified, t: int, frame: np.ndarray) -> np.ndarray:
-    """Frame t's reading -> the full-size canonical rendering: the agent's classes (its
-    largest region), objects
-    where the smooth object margin is positive (in the palette colour of the filtered hue),
-    markers where the marker margin is too. Hues are read only in the box around the
-    objects."""
+    """Frame t's reading -> the full-size canonical rendering (RGB) of `canonical_codes`."""
+    code = canonical_codes(seen, t, frame)
+    return cv2.LUT(cv2.merge([code, code, code]), CODE_RGB.reshape(256, 1, 3))
+
+
+def canonical_codes(seen: Classified, t: int, frame: np.ndarray) -> np.ndarray:
+    """Frame t's reading -> the full-size canonical rendering as codes (indices into
+    `CODE_RGB`): the agent's classes (its largest region), objects where the smooth object
+    margin is positive (in the palette colour of the filtered hue), markers where the marker
+    margin is too; object and bin classes are background here. Hues are read only in the box
+    around the objects."""
     h, w = frame.shape[:2]
-    code = _upscaled(_one_agent(seen.classes[t]), h, w, smooth=False)
-    code[code == OBJECT] = 0
+    code = _upscaled(cv2.LUT(_one_agent(seen.classes[t]), CLASS_CODE), h, w, smooth=False)
     obj = _upscaled(seen.object_margin[t], h, w, smooth=True) > 0
     if obj.any():
         x, y, bw, bh = cv2.boundingRect(obj.view(np.uint8))
@@ -449,11 +517,23 @@ def canonical(seen: Classified, t: int, frame: np.ndarray) -> np.ndarray:
         box = (slice(y, y + bh), slice(x, x + bw))
         inner = (slice(y - y0, y - y0 + bh), slice(x - x0, x - x0 + bw))
         o = obj[box]
-        colours = _region_colours(o, cv2.LUT(hsv[inner][..., 0], HUE_CODE))
-        code[box] = np.where(o, colours, code[box])
+        painted = code[box]
+        painted[o] = _region_colours(o, hsv[inner][..., 0][o])
         marker = o & (_upscaled(seen.marker_margin[t], h, w, smooth=True)[box] > 0)
-        code[box][marker] = MARKER
-    return cv2.LUT(cv2.merge([code, code, code]), CODE_RGB.reshape(256, 1, 3))
+        painted[marker] = MARKER
+    return code
+
+
+def _canonical_reader(seen: Classified, frame: np.ndarray):
+    """A function (reading, t, frame) -> the detections on frame t's canonical rendering, for
+    an episode whose first reading and frame are given. Renderings are clean, so the detector
+    reads their codes directly (`CodeDetector`); should the first look noisy to the detector,
+    which would median-filter it, it reads the RGB renderings instead."""
+    if is_noisy(canonical(seen, 0, frame)):
+        rgb = IncrementalDetector()
+        return lambda s, t, f: rgb.detect(canonical(s, t, f))
+    codes = CodeDetector(CODE_RGB)
+    return lambda s, t, f: codes.detect(canonical_codes(s, t, f))
 
 
 STILL_PX = 3.0  # a track whose points all lie this close to their median never moved
