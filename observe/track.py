@@ -10,9 +10,12 @@ detection nobody claims is first given to an unclaimed track of its colour and s
 At the end, tracks that never moved and were seen only now and then are dropped: static
 shapes that flicker in and out of detection (distractors), not objects; with
 `fragment_size_frac`, so are tracks that much smaller than the largest track (a generated
-scene's items differ in size by at most a factor of 2): specks and torn-off outline pieces;
+scene's items differ in size by at most a factor of 2): specks, torn-off outline pieces and
+the smaller distractors;
 and tracks never seen whole (every view of them a piece of a larger blob): items start
 apart and in view, so such a track is a fragment of one.
+With `min_seen_frac`, tracks seen in too few of the frames between their first and last view
+are dropped too: items are seen whenever in view, a distractor taken for one flickers.
 
 Objects clipped by the hand are measured by fitting the track's known size to the outline
 points that border the background (not the hand): a circle for balls, a square for blocks.
@@ -53,8 +56,8 @@ class TrackConfig:
     by `gate_growth_px` per missed frame (capped at `max_growth_frames`). A detection whose
     shape class differs from the track's costs `shape_penalty_px` more (shape is the least
     reliable cue: a tilted block in flight can look round for a frame). `coast_frames` and
-    `fragment_size_frac` are for pictures where items hide and fragments appear
-    (`LEARNED_TRACKING`)."""
+    `fragment_size_frac` and `min_seen_frac` are for pictures where items hide and fragments
+    and flickering distractors appear (`LEARNED_TRACKING`)."""
 
     gate_px: float = 6.0
     gate_size_frac: float = 0.6
@@ -64,6 +67,7 @@ class TrackConfig:
     shape_penalty_px: float = 8.0
     coast_frames: int = 0
     fragment_size_frac: float = 0.0
+    min_seen_frac: float = 0.0
 
     FIELDS: ClassVar[Rules] = {
         "gate_px": Rule(0.0, 1000.0, "px"),
@@ -76,6 +80,9 @@ class TrackConfig:
                              "where the hand takes it (0: left unseen)"),
         "fragment_size_frac": Rule(0.0, 1.0, doc="tracks under this fraction of the largest "
                                    "track's size are dropped (0: none)"),
+        "min_seen_frac": Rule(0.0, 1.0, doc="tracks seen (or coasted in the hand) in fewer "
+                              "than this fraction of the frames from their first to their last "
+                              "view are dropped (0: none)"),
     }
 
     def validate(self) -> TrackConfig:
@@ -381,9 +388,18 @@ class Tracker:
         return (spread < max(PHANTOM_STILL_PX, 0.5 * tr.size)
                 and len(tr.rows) < PHANTOM_SEEN_FRAC * span)
 
+    def _flickers(self, tr: _Track) -> bool:
+        """A track seen in fewer than `min_seen_frac` of the frames from its first view to its
+        last: the world's items are seen (or coasted in the hand) whenever in view, while a
+        distractor or look-alike the segmenter takes for an item only now and then comes and
+        goes, and may then wander off with an item another track lost."""
+        if not tr.rows:
+            return True
+        return len(tr.rows) < self.cfg.min_seen_frac * (max(tr.rows) - min(tr.rows) + 1)
+
     def finish(self) -> Tracks:
         largest = max((tr.size for tr in self.tracks), default=0.0)
-        kept = [tr for tr in self.tracks if not self._phantom(tr)
+        kept = [tr for tr in self.tracks if not self._phantom(tr) and not self._flickers(tr)
                 and tr.size >= self.cfg.fragment_size_frac * largest]
         t_n, k_n = self.frame, len(kept)
         xy = np.full((t_n, k_n, 2), np.nan)
@@ -418,7 +434,7 @@ class Tracker:
 
 
 # The learned segmenter's pictures: items vanish in the hand and specks become tracks.
-LEARNED_TRACKING = TrackConfig(coast_frames=90, fragment_size_frac=0.35)
+LEARNED_TRACKING = TrackConfig(coast_frames=90, fragment_size_frac=0.45, min_seen_frac=0.5)
 
 
 def _fragment_of(d: Detection, claimed: list[tuple[int, Detection]], tracks: list[_Track]

@@ -233,13 +233,15 @@ def _hand(xy):
 
 
 def test_specks_far_smaller_than_the_items_are_not_tracks(episode):
-    """On learned pictures a track whose size is under a third of the largest track's is a
-    fragment's: dropped, while an item of half the largest size stays."""
+    """On learned pictures a track whose size is under 0.45 of the largest track's (a speck,
+    or a distractor smaller than any item could be) is dropped, while an item of half the
+    largest size stays."""
     from observe.records import FrameDetections
 
     frames = [FrameDetections((_ball((100.0, 100.0)), _ball((200.0, 100.0), 50.0),
-                               _ball((150.0 + t, 150.0), 10.0)), None) for t in range(30)]
-    assert track(frames, episode.camera, episode.frame_period_s).n_tracks == 3
+                               _ball((150.0 + t, 150.0), 10.0),
+                               _ball((250.0, 50.0 + t), 32.0)), None) for t in range(30)]
+    assert track(frames, episode.camera, episode.frame_period_s).n_tracks == 4
     tracks = track(frames, episode.camera, episode.frame_period_s, config=LEARNED_TRACKING)
     assert tracks.n_tracks == 2
     assert sorted(np.round(tracks.size_px)) == [8, 16]
@@ -262,6 +264,23 @@ def test_a_track_never_seen_whole_is_not_an_item(episode):
     tracks = track(frames, episode.camera, episode.frame_period_s, config=LEARNED_TRACKING)
     assert tracks.n_tracks == 1
     assert np.allclose(tracks.xy_px[:, 0], (100.0, 100.0))
+
+
+def test_a_track_seen_only_now_and_then_is_not_an_item(episode):
+    """On learned pictures a track seen in one frame of three over its life (a distractor the
+    segmenter takes for an item now and then, wandering with whatever it is given) is dropped,
+    even though it moves; an item seen in every frame stays. Classic tracking keeps both."""
+    from dataclasses import replace
+
+    from observe.records import FrameDetections
+
+    frames = [FrameDetections((_ball((100.0, 100.0)),) + (
+        (replace(_ball((200.0 + 2.0 * t, 150.0)), colour="red"),) if t % 3 == 0 else ()), None)
+        for t in range(60)]
+    assert track(frames, episode.camera, episode.frame_period_s).n_tracks == 2
+    tracks = track(frames, episode.camera, episode.frame_period_s, config=LEARNED_TRACKING)
+    assert tracks.n_tracks == 1 and tracks.colour == ("green",)
+    assert tracks.visible[:, 0].all()
 
 
 def test_an_item_hidden_in_the_hand_is_reported_moving_with_it(episode):
