@@ -15,7 +15,9 @@ kinematics alone, and labels every frame with the same `label_of`:
   at the release a two-regime fit finds (held by the hand, then in free flight).
 - pushed: the object touches the pusher's known body outline.
 - falling / bouncing: the truth's state machine (bouncing from an impact until the object has
-  been in contact with |vy| < `SETTLE_VY_MPS` for `SETTLE_FRAMES`); falling needs speed above
+  been in contact with |vy| < `SETTLE_VY_MPS` for `SETTLE_FRAMES`, on noisy tracks
+  `noisy_settle_extra_frames` longer: smoothing carries a rebound's velocity through zero
+  over a few frames, where the truth's jumps); falling needs speed above
   `REST_SPEED_MPS`. While the hand clips an object its position is biased, so contact is
   assumed before a grasp and not just after a release.
 - in_bin: the centre lies in a bin's pit, below the floor line.
@@ -86,6 +88,7 @@ class SegmentConfig:
     rest_min_frames: int = 8
     release_look_frames: int = 12
     grasp_rest_radius_m: float = 0.02
+    noisy_settle_extra_frames: int = 2
 
     FIELDS: ClassVar[Rules] = {
         "gravity_mps2": Rule(0.0, 50.0, "m/s^2", open_lo=True),
@@ -115,6 +118,8 @@ class SegmentConfig:
         "rest_min_frames": Rule(1, 10_000, doc="the shortest run held at rest"),
         "release_look_frames": Rule(2, 1000, doc="frames before a noisy carry's end searched "
                                     "for the release"),
+        "noisy_settle_extra_frames": Rule(0, 1000, doc="frames a noisy track must be calm beyond "
+                                          "the truth's settling frames to end a bounce"),
         "grasp_rest_radius_m": Rule(0.0, 1.0, "m", doc="a noisy item this close to where it "
                                     "is grasped rests until the grasp"),
     }
@@ -523,13 +528,14 @@ def kinematic_facts(fl: Fluents, config: SegmentConfig | None = None) -> FactArr
     bins = _bin_index(fl, p)
     t_n, k_n = speed.shape
     bouncing = np.zeros((t_n, k_n), dtype=bool)
+    settle_frames = SETTLE_FRAMES + (cfg.noisy_settle_extra_frames if noise_m > 0 else 0)
     state = np.zeros(k_n, dtype=bool)
     calm_run = np.zeros(k_n, dtype=np.int64)
     for t in range(t_n):
         state |= impact[t]
         calm = contact[t] & (np.abs(v[t, :, 1]) < SETTLE_VY_MPS) & ~impact[t]
         calm_run = np.where(calm, calm_run + 1, 0)
-        state &= ~(carried[t] | (calm_run >= SETTLE_FRAMES))
+        state &= ~(carried[t] | (calm_run >= settle_frames))
         bouncing[t] = state
     falling = ~contact & ~bouncing & ~carried & (speed > REST_SPEED_MPS)
     return FactArrays(

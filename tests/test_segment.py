@@ -167,3 +167,39 @@ def test_a_noisy_item_rests_until_the_hand_grasps_it():
     carried[20:, 0] = True
     before = _before_grasp(p, carried, 0.02)
     assert before[5:20, 0].all() and not before[:5, 0].any() and not before[20:, 0].any()
+
+
+def _bounce_fluents(sigma_m: float, seed: int = 0):
+    """A ball (0.14 m) dropped from 1 m onto the floor, restitution 0.45, seen at 30 frames/s
+    with Gaussian position noise of `sigma_m`."""
+    from observe.fluents import Fluents
+
+    dt, t_n, r = 1 / 30, 90, 0.07
+    y, vy, ys = 1.0, 0.0, []
+    for _ in range(t_n):
+        ys.append(y)
+        vy -= 9.81 * dt
+        y += vy * dt
+        if y < r:
+            y, vy = r + (r - y) * 0.45, -vy * 0.45
+            vy = vy if abs(vy) >= 0.2 else 0.0
+    p = np.stack([np.full(t_n, 2.0), np.array(ys)], axis=1)
+    p += np.random.default_rng(seed).normal(0.0, sigma_m, p.shape)
+    z = np.zeros((t_n, 1))
+    return Fluents((0,), ("green",), ("ball",), np.array([0.14]), dt, p[:, None, 0],
+                   p[:, None, 1], z, z, z, z, np.ones((t_n, 1), bool), np.zeros((t_n, 1), bool),
+                   p[:, None, :], z, "none", np.full((t_n, 2), np.nan), np.zeros((t_n, 2)), ())
+
+
+def test_a_noisy_bounce_lasts_as_long_as_the_clean_one():
+    """Smoothing a noisy track carries a rebound's velocity through zero over a few frames,
+    which must not read as the item settling: the bounce from the first impact ends within a
+    few frames of where the noise-free track's does."""
+    from observe.fluents import finite_runs
+
+    clean = finite_runs(kinematic_facts(_bounce_fluents(0.0)).bouncing[:, 0])
+    assert len(clean) == 1
+    for seed in range(4):
+        runs = finite_runs(kinematic_facts(_bounce_fluents(0.0015, seed)).bouncing[:, 0])
+        assert len(runs) == 1 and abs(runs[0][0] - clean[0][0]) <= 3
+        assert abs(runs[0][1] - clean[0][1]) <= 5
