@@ -27,7 +27,7 @@ from observe.segment import (
     match_tracks,
     segment_fluents,
 )
-from observe.track import LEARNED_TRACKING, keep_tracks, track
+from observe.track import LEARNED_TRACKING, drop_floating_rests, keep_tracks, track
 from world.camera import CameraModel
 from world.errors import ImitateError
 
@@ -162,7 +162,7 @@ def observe_frames(frames: np.ndarray, camera: CameraModel, frame_period_s: floa
     tracks = track(detections, camera, frame_period_s, bins,
                    LEARNED_TRACKING if learned else None)
     if learned:
-        tracks = drop_still_decoys(tracks, frames)
+        tracks = drop_floating_rests(drop_still_decoys(tracks, frames))
     if not tracks.track_ids:
         raise ImitateError(
             f"no object was found in the {frames.shape[0]} frames of {frames.shape[2]}x"

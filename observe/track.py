@@ -48,6 +48,10 @@ BLOB_MAX_AREA_RATIO = 1.4  # a blob bigger than its tracks' areas allow holds an
 FRAGMENT_FRAC = 0.75  # closer to a claimed same-colour detection than this times its size
 PHANTOM_STILL_PX = 3.0  # a track whose points all lie this close (or half its size) ...
 PHANTOM_SEEN_FRAC = 0.5  # ... and that was seen in fewer of its frames is dropped
+FLOAT_REST_FRAMES = 30  # a track still (within `FLOAT_STILL_PX`) this many frames ...
+FLOAT_STILL_PX = 2.0
+FLOAT_HEIGHT_SIZES = 3.0  # ... this many of its sizes above the floor line ...
+FLOAT_HAND_SIZES = 3.0  # ... with the hand seen and never this close is on no item
 
 
 @dataclass(frozen=True)
@@ -411,10 +415,7 @@ class Tracker:
                 angle[t, k] = a
                 partial[t, k] = p
         visible = np.isfinite(xy[..., 0])
-        in_bin = np.full((t_n, k_n), -1, np.int8)
-        last = _forward_fill(xy)
-        for b_i, b in enumerate(self.bins):
-            in_bin[b.contains_px(last)] = b_i
+        in_bin = _in_bins(xy, self.bins)
         return Tracks(
             track_ids=tuple(range(k_n)),
             colour=tuple(tr.colour for tr in kept),
@@ -456,6 +457,53 @@ def _near_box(blob: Blob, preds: Iterable[tuple[int, tuple[float, float], float]
     h, w = blob.mask.shape
     return [(i, (px, py)) for i, (px, py), m in preds if i not in taken
             and blob.x0 - m <= px <= blob.x0 + w + m and blob.y0 - m <= py <= blob.y0 + h + m]
+
+
+def _in_bins(xy_px: np.ndarray, bins: tuple[BinObservation, ...]) -> np.ndarray:
+    """(T, K) index of the bin holding each track's last seen position (T, K, 2), or -1."""
+    in_bin = np.full(xy_px.shape[:2], -1, np.int8)
+    last = _forward_fill(xy_px)
+    for b_i, b in enumerate(bins):
+        in_bin[b.contains_px(last)] = b_i
+    return in_bin
+
+
+def drop_floating_rests(tracks: Tracks) -> Tracks:
+    """The tracks less the stretches where they rest in mid-air: still for `FLOAT_REST_FRAMES`
+    with the centre more than `FLOAT_HEIGHT_SIZES` of the track's sizes above the floor line
+    while the hand, seen, is not holding it: stays `FLOAT_HAND_SIZES` sizes or more away, or
+    travels that far while the track stays put. No item rests
+    unsupported, so such a track was handed a static distractor as its item passed by (a
+    carried item hides in the hand and the distractor is the nearest match); those frames
+    are left unseen. Unchanged without bins (no floor line)."""
+    from observe.segment import rest_runs
+
+    if not tracks.bins:
+        return tracks
+    floor_v_px = min(b.floor_v_px for b in tracks.bins)
+    visible = tracks.visible.copy()
+    for k in range(tracks.n_tracks):
+        seen = np.flatnonzero(visible[:, k])
+        size = max(float(tracks.size_px[k]), 1.0)
+        if len(seen) < FLOAT_REST_FRAMES:
+            continue
+        pts = tracks.xy_px[seen, k]
+        for a, b in rest_runs(pts, FLOAT_STILL_PX, FLOAT_REST_FRAMES):
+            frames = seen[a:b]
+            hand = tracks.agent_xy_px[frames]
+            ok = np.isfinite(hand[:, 0])
+            if floor_v_px - pts[a:b, 1].mean() <= FLOAT_HEIGHT_SIZES * size or not ok.any():
+                continue
+            away = np.linalg.norm(hand[ok] - pts[a:b][ok], axis=1).min()
+            travel = float(np.hypot(*np.ptp(hand[ok], axis=0)))
+            if max(away, travel) >= FLOAT_HAND_SIZES * size:
+                visible[frames, k] = False
+    if (visible == tracks.visible).all():
+        return tracks
+    xy = np.where(visible[..., None], tracks.xy_px, np.nan)
+    return replace(tracks, xy_px=xy, angle_rad=np.where(visible, tracks.angle_rad, np.nan),
+                   visible=visible, partial=tracks.partial & visible,
+                   in_bin=_in_bins(xy, tracks.bins))
 
 
 def _forward_fill(xy: np.ndarray) -> np.ndarray:

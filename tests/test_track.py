@@ -283,6 +283,31 @@ def test_a_track_seen_only_now_and_then_is_not_an_item(episode):
     assert tracks.visible[:, 0].all()
 
 
+def test_a_track_resting_in_mid_air_away_from_the_hand_is_not_seen_there(episode):
+    """A track still for a second high above the floor line while the hand travels elsewhere
+    sits on a distractor (no item rests unsupported): those frames are left unseen. Resting on
+    the floor, or held still by a still hand, it stays seen; without bins nothing changes."""
+    from observe.records import BinObservation, FrameDetections
+    from observe.track import drop_floating_rests
+
+    bins = (BinObservation("green", 56.0, 89.0, 167.5, 245.0, 0.56, 0.9, 0.82, 0.04),)
+
+    def tracks_of(ball_y, hand):
+        frames = [FrameDetections((_ball((200.0, ball_y)),), _hand(hand(t))) for t in range(60)]
+        return track(frames, episode.camera, episode.frame_period_s, bins, LEARNED_TRACKING)
+
+    def moving(t):
+        return (100.0 + 4.0 * t, 60.0)
+
+    floating = tracks_of(80.0, moving)
+    assert floating.visible.all()
+    dropped = drop_floating_rests(floating)
+    assert not dropped.visible.any() and np.isnan(dropped.xy_px).all()
+    assert drop_floating_rests(tracks_of(159.0, moving)).visible.all()
+    assert drop_floating_rests(tracks_of(80.0, lambda t: (200.0, 62.0))).visible.all()
+    assert drop_floating_rests(replace(floating, bins=())).visible.all()
+
+
 def test_an_item_hidden_in_the_hand_is_reported_moving_with_it(episode):
     """On learned pictures an item carried out of sight has its track follow the hand
     (clipped) instead of leaving a gap, and pick up its detections again when it shows."""
