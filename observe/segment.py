@@ -12,7 +12,9 @@ kinematics alone, and labels every frame with the same `label_of`:
   the hand clips the object), over a run in which the hand travels; the run starts where the
   hand last came to rest before lifting (a grasp needs a still hand). On noisy tracks the
   lift counts from the hand's lowest point, the item rests until the grasp, and the run ends
-  at the release a two-regime fit finds (held by the hand, then in free flight).
+  at the release a two-regime fit finds (held by the hand, then in free flight), or, for an
+  item set down (still where the hand left it), where it came to rest; it rests from there
+  while the hand leaves.
 - pushed: the object touches the pusher's known body outline.
 - falling / bouncing: the truth's state machine (bouncing from an impact until the object has
   been in contact with |vy| < `SETTLE_VY_MPS` for `SETTLE_FRAMES`, on noisy tracks
@@ -89,6 +91,7 @@ class SegmentConfig:
     release_look_frames: int = 12
     grasp_rest_radius_m: float = 0.02
     noisy_settle_extra_frames: int = 2
+    set_down_frames: int = 5
 
     FIELDS: ClassVar[Rules] = {
         "gravity_mps2": Rule(0.0, 50.0, "m/s^2", open_lo=True),
@@ -120,6 +123,8 @@ class SegmentConfig:
                                     "for the release"),
         "noisy_settle_extra_frames": Rule(0, 1000, doc="frames a noisy track must be calm beyond "
                                           "the truth's settling frames to end a bounce"),
+        "set_down_frames": Rule(1, 10_000, doc="a noisy item still this many frames past a "
+                                "carry's end was set down where it came to rest"),
         "grasp_rest_radius_m": Rule(0.0, 1.0, "m", doc="a noisy item this close to where it "
                                     "is grasped rests until the grasp"),
     }
@@ -318,6 +323,23 @@ def release_onset(xy_m: np.ndarray, hand_xy_m: np.ndarray, end: int, gravity_mps
     return best
 
 
+def set_down(start: int, end: int, rests: list[tuple[int, int]], xy_m: np.ndarray,
+             after_frames: int, radius_m: float) -> int:
+    """The end of a carry [start, end) on a noisy track where the item was set down: the
+    start of the last rest run (`rest_runs`, half-open) that begins inside the carry, when
+    the item's (T, 2) position `after_frames` past the end is within `radius_m` of where it
+    came to rest (it stayed where the hand left it; a dropped item falls away at once);
+    `end` when there is none. The hand lets go as it stops, while the offset test holds the
+    carry until the hand moves off."""
+    inside = [a for a, _ in rests if start < a < end]
+    if not inside:
+        return end
+    after = min(end + after_frames, len(xy_m) - 1)
+    if np.linalg.norm(xy_m[after] - xy_m[inside[-1]]) < radius_m:
+        return inside[-1]
+    return end
+
+
 def _merge_close(runs: list[tuple[int, int]], gap_frames: int) -> list[tuple[int, int]]:
     """Half-open runs with those less than `gap_frames` apart joined."""
     out: list[tuple[int, int]] = []
@@ -330,7 +352,8 @@ def _merge_close(runs: list[tuple[int, int]], gap_frames: int) -> list[tuple[int
 
 
 def _carried(p: np.ndarray, fl: Fluents, cfg: SegmentConfig, hand: np.ndarray,
-             noisy: bool = False) -> np.ndarray:
+             noisy: bool = False, rests: dict[int, list[tuple[int, int]]] | None = None
+             ) -> np.ndarray:
     """(T, K) runs where the hand-object offset holds still within reach and the hand travels
     (`hand`: the agent's positions, (T, 2) m); on `noisy` tracks runs less than
     `release_look_frames` apart are one carry, and each ends where the measured positions
@@ -364,6 +387,8 @@ def _carried(p: np.ndarray, fl: Fluents, cfg: SegmentConfig, hand: np.ndarray,
                     b = max(start + 1, release_onset(fl.raw_xy_m[:, k], hand, b,
                                                      cfg.gravity_mps2, fl.frame_period_s,
                                                      cfg.release_look_frames))
+                    b = set_down(start, b, (rests or {}).get(k, []), p[:, k],
+                                 cfg.set_down_frames, cfg.grasp_rest_radius_m)
                 out[start:b, k] = True
     return out
 
@@ -380,6 +405,24 @@ def _before_grasp(p: np.ndarray, carried: np.ndarray, radius_m: float) -> np.nda
                    and np.linalg.norm(p[t, k] - p[start, k]) < radius_m):
                 out[t, k] = True
                 t -= 1
+    return out
+
+
+def _after_release(p: np.ndarray, carried: np.ndarray, radius_m: float, min_frames: int
+                   ) -> np.ndarray:
+    """(T, K) the frames after each carry while the item stays within `radius_m` of where it
+    was let go, if it does for `min_frames` at least: what moves a set-down noisy item as
+    the hand leaves is the hand uncovering it (a dropped or thrown item leaves at once)."""
+    out = np.zeros(carried.shape, dtype=bool)
+    t_n = carried.shape[0]
+    for k in range(carried.shape[1]):
+        for _, end in finite_runs(carried[:, k]):
+            t = end
+            while (t < t_n and not carried[t, k]
+                   and np.linalg.norm(p[t, k] - p[end - 1, k]) < radius_m):
+                t += 1
+            if t - end >= min_frames:
+                out[end:t, k] = True
     return out
 
 
@@ -444,26 +487,28 @@ def rest_runs(p: np.ndarray, radius_m: float, min_frames: int) -> list[tuple[int
 
 
 def _denoise_tracks(p: np.ndarray, angle: np.ndarray, fl: Fluents, cfg: SegmentConfig
-                    ) -> tuple[np.ndarray, np.ndarray, float]:
+                    ) -> tuple[np.ndarray, np.ndarray, float, dict[int, list[tuple[int, int]]]]:
     """Positions and angles of the tracks whose measurements are noisy (above
     `noisy_position_m`), smoothed over windows fit to their noise (`smoothing_window`;
-    angles median-filtered first: a misread marker is an outlier, not noise); and the largest
-    position noise (m) among them (0 when none)."""
+    angles median-filtered first: a misread marker is an outlier, not noise); the largest
+    position noise (m) among them (0 when none); and their rest runs (`rest_runs`) by track."""
     dt = fl.frame_period_s
     pos_noise = measurement_noise(fl.raw_xy_m)
     ang_noise = measurement_noise(fl.raw_angle_rad)
     p, angle = p.copy(), angle.copy()
     worst = 0.0
+    rests: dict[int, list[tuple[int, int]]] = {}
     for k in np.flatnonzero(pos_noise > cfg.noisy_position_m):
         worst = max(worst, float(pos_noise[k]))
         w = smoothing_window(pos_noise[k], REST_SPEED_MPS, dt, cfg.noisy_window_frames)
         held = rest_runs(p[:, k], cfg.rest_radius_sigmas * pos_noise[k], cfg.rest_min_frames)
+        rests[int(k)] = held
         p[:, k] = _smooth_along_time(p[:, k], w)
         for a, b in held:
             p[a:b, k] = p[a:b, k].mean(axis=0)
         w = smoothing_window(ang_noise[k], REST_OMEGA_RADPS, dt, cfg.noisy_window_frames)
         angle[:, k] = _smooth_along_time(median_filter(angle[:, k], w, mode="nearest"), w)
-    return p, angle, worst
+    return p, angle, worst, rests
 
 
 def kinematic_facts(fl: Fluents, config: SegmentConfig | None = None) -> FactArrays:
@@ -478,7 +523,7 @@ def kinematic_facts(fl: Fluents, config: SegmentConfig | None = None) -> FactArr
     if p.size == 0:
         p = np.zeros((fl.n_frames, fl.n_tracks, 2))
     angle = np.stack([_fill_nan(fl.raw_angle_rad[:, k]) for k in range(fl.n_tracks)], axis=1)
-    p, angle, noise_m = _denoise_tracks(p, angle, fl, cfg)
+    p, angle, noise_m, rests = _denoise_tracks(p, angle, fl, cfg)
     agent = fl.agent_xy_m
     if noise_m > 0:
         wide = 3.0 * np.sqrt(2.0) * noise_m
@@ -509,7 +554,7 @@ def kinematic_facts(fl: Fluents, config: SegmentConfig | None = None) -> FactArr
     wide[:h], wide[-h:] = wide[h], wide[-h - 1]
     contact &= np.linalg.norm(wide - g, axis=-1) / (dt * dt) > cfg.free_tol_mps2
     own = _impacts(p, fl, cfg)
-    carried = _carried(p, fl, cfg, agent, noisy=noise_m > 0)
+    carried = _carried(p, fl, cfg, agent, noisy=noise_m > 0, rests=rests)
     near_clipped = binary_dilation(fl.partial, np.ones((5, 1), dtype=bool))
     own &= ~carried & ~near_clipped
     impact = own
@@ -522,8 +567,9 @@ def kinematic_facts(fl: Fluents, config: SegmentConfig | None = None) -> FactArr
     contact[:-2] &= ~impact[2:]
     contact |= impact
     if noise_m > 0:
-        before = _before_grasp(p, carried, cfg.grasp_rest_radius_m)
-        speed, omega = np.where(before, 0.0, speed), np.where(before, 0.0, omega)
+        still = (_before_grasp(p, carried, cfg.grasp_rest_radius_m)
+                 | _after_release(p, carried, cfg.grasp_rest_radius_m, cfg.set_down_frames))
+        speed, omega = np.where(still, 0.0, speed), np.where(still, 0.0, omega)
     pushed = _pushed(p, fl, cfg, agent)
     bins = _bin_index(fl, p)
     t_n, k_n = speed.shape

@@ -203,3 +203,51 @@ def test_a_noisy_bounce_lasts_as_long_as_the_clean_one():
         runs = finite_runs(kinematic_facts(_bounce_fluents(0.0015, seed)).bouncing[:, 0])
         assert len(runs) == 1 and abs(runs[0][0] - clean[0][0]) <= 3
         assert abs(runs[0][1] - clean[0][1]) <= 5
+
+
+def _set_down_fluents(seed: int, sigma_m: float = 0.0015):
+    """A hand grasps an item (0.14 m block) resting on the floor at x 1 m (still over frames
+    10-20), lifts it 0.4 m (to frame 40), carries it to x 2 m (to frame 60), lowers it gently onto
+    the floor (to frame 80), holds still over it until frame 95 and lifts away; the item stays
+    where it was put. Positions with Gaussian noise of `sigma_m`."""
+    from observe.fluents import Fluents
+
+    dt, t_n = 1 / 30, 140
+    t = np.arange(t_n)
+    def ramp(a, b):  # 0 before frame a, 1 after b, easing in and out between
+        x = np.clip((t - a) / (b - a), 0.0, 1.0)
+        return x * x * (3.0 - 2.0 * x)
+
+    item = np.stack([1.0 + ramp(40, 60), 0.47 + 0.4 * (ramp(20, 40) - ramp(60, 80))], axis=1)
+    hand = item + [0.0, 0.12]
+    hand[:, 1] += 0.4 * ramp(95, 115)
+    hand[:10, 1] += 0.3 * (1 - t[:10] / 10)
+    rng = np.random.default_rng(seed)
+    item = item + rng.normal(0, sigma_m, (t_n, 2))
+    hand = hand + rng.normal(0, sigma_m, (t_n, 2))
+    z = np.zeros((t_n, 1))
+    return Fluents((0,), ("green",), ("block",), np.array([0.14]), dt, item[:, None, 0],
+                   item[:, None, 1], z, z, z, z, np.ones((t_n, 1), bool),
+                   np.zeros((t_n, 1), bool), item[:, None, :], z, "hand", hand,
+                   np.zeros((t_n, 2)), ())
+
+
+def test_a_noisy_item_set_down_is_let_go_where_it_came_to_rest():
+    """On a noisy track the offset test holds a carry until the hand moves off the item it
+    set down; the carry ends where the item came to rest instead, and the item rests from
+    there on while the hand leaves."""
+    from observe.fluents import finite_runs
+    from observe.segment import set_down
+
+    for seed in range(3):
+        fl = _set_down_fluents(seed)
+        runs = finite_runs(kinematic_facts(fl).carried[:, 0])
+        assert len(runs) == 1 and abs(runs[0][1] - 80) <= 3
+        labels = segment_fluents(fl).labels[:, 0]
+        assert (labels[85:] == Behaviour.resting).all()
+    # a rest inside the carry that the item leaves (it was dropped) moves nothing
+    xy = np.zeros((60, 2))
+    xy[30:, 1] = -1.0
+    assert set_down(5, 30, [(20, 30)], xy, 5, 0.02) == 30
+    assert set_down(5, 30, [(20, 60)], np.zeros((60, 2)), 5, 0.02) == 20
+    assert set_down(5, 30, [], xy, 5, 0.02) == 30
