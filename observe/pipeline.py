@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from observe.background import fill_missing_hand
 from observe.detect import IncrementalDetector, detect_bins, noise_sigma
 from observe.dtw import DtwResult, dtw
 from observe.fluents import Fluents, fluents_from_tracks
@@ -157,8 +158,10 @@ def observe_frames(frames: np.ndarray, camera: CameraModel, frame_period_s: floa
     start = time.perf_counter()
     chosen = choose_perception(frames[0], perception)
     bins, detections = detect_all(frames, camera, chosen, weights)
-    seconds["detect"], start = _lap(start)
     learned = chosen == "learned"
+    if learned:
+        detections = fill_missing_hand(detections, frames)
+    seconds["detect"], start = _lap(start)
     tracks = track(detections, camera, frame_period_s, bins,
                    LEARNED_TRACKING if learned else None)
     if learned:

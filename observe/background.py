@@ -1,0 +1,119 @@
+"""The hand where the learned segmenter misses it, found by background subtraction.
+
+On hard pictures the brightness drift can wash the sky out until the pale grey hand barely
+stands off it, and the segmenter misses the hand for seconds at a time (a carry cannot be
+read without it). What still shows it is that it is darker than the static background there
+and unsaturated (the items and distractors are saturated colours). The background is the
+per-pixel median of frames spread over the episode, each first mapped onto a common
+brightness and contrast by a least-squares gain and offset (the drift scales whole frames);
+each frame without a hand is compared with the background mapped onto its own brightness.
+The hand is the blob nearest to where it was last seen, its centre shifted by the median
+offset between such blobs and the segmenter's hand where both are found.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import cv2
+import numpy as np
+
+from observe.records import Detection, FrameDetections
+
+BACKGROUND_FRAMES = 48  # frames spread over the episode for the median background
+SAMPLE_STEP = 7  # every this-many-th pixel fits a frame's gain and offset
+BLUR_PX = 5  # box filter over the difference and the saturation: noise averages out
+HAND_DARKER_GREY = 14.0  # the hand is at least this much darker than the background ...
+HAND_MAX_SATURATION = 40.0  # ... and no more saturated than this (items are far more)
+HAND_AREA_PX = (40, 600)  # blob areas a hand can have
+HAND_GATE_PX = 40.0  # the blob must be this close to the hand's last position ...
+HAND_GATE_PER_FRAME_PX = 10.0  # ... plus this per frame since
+CALIBRATION_FRAMES = 24
+
+
+def _fit_gain(grey: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
+    """Gain and offset (a, b) with grey ~ a * ref + b over a fixed pixel sample."""
+    x, y = ref.ravel()[::SAMPLE_STEP], grey.ravel()[::SAMPLE_STEP]
+    a, b = np.polyfit(x.astype(np.float64), y.astype(np.float64), 1)
+    return (float(a), float(b)) if abs(a) > 1e-3 else (1.0, 0.0)
+
+
+def _grey(frame: np.ndarray) -> np.ndarray:
+    return frame.mean(axis=2, dtype=np.float32)
+
+
+def _background(frames: np.ndarray) -> np.ndarray:
+    idx = np.unique(np.linspace(0, len(frames) - 1, min(len(frames), BACKGROUND_FRAMES))
+                    .astype(int))
+    greys = np.stack([_grey(frames[t]) for t in idx])
+    ref = np.median(greys, axis=0)
+    norm = []
+    for g in greys:
+        a, b = _fit_gain(g, ref)
+        norm.append((g - b) / a)
+    return np.median(np.stack(norm), axis=0).astype(np.float32)
+
+
+def _hand_blobs(frame: np.ndarray, bg: np.ndarray) -> list[tuple[float, float, int, tuple]]:
+    """Blobs (centre x, centre y, area, bbox) darker than the background and unsaturated."""
+    g = _grey(frame)
+    a, b = _fit_gain(g, bg)
+    darker = cv2.blur(a * bg + b - g, (BLUR_PX, BLUR_PX))
+    f = frame.astype(np.int16)
+    sat = cv2.blur((f.max(axis=2) - f.min(axis=2)).astype(np.float32), (BLUR_PX, BLUR_PX))
+    mask = ((darker > HAND_DARKER_GREY) & (sat < HAND_MAX_SATURATION)).astype(np.uint8)
+    n, _, stats, centres = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    lo, hi = HAND_AREA_PX
+    return [(float(centres[i][0]), float(centres[i][1]), int(stats[i, cv2.CC_STAT_AREA]),
+             tuple(int(v) for v in stats[i, :4]))
+            for i in range(1, n) if lo <= stats[i, cv2.CC_STAT_AREA] <= hi]
+
+
+def _nearest(blobs, xy, gate_px):
+    best = min(blobs, key=lambda b: np.hypot(b[0] - xy[0], b[1] - xy[1]), default=None)
+    if best is None or np.hypot(best[0] - xy[0], best[1] - xy[1]) > gate_px:
+        return None
+    return best
+
+
+def fill_missing_hand(detections: tuple[FrameDetections, ...], frames: np.ndarray
+                      ) -> tuple[FrameDetections, ...]:
+    """Detections (T) with a hand found by background subtraction in the frames (T, H, W, 3)
+    uint8 RGB where the segmenter found none; unchanged where no frame shows a hand (a
+    pusher scene) or every frame does."""
+    agents = [d.agent for d in detections]
+    if (not any(a is not None and a.colour == "hand" for a in agents)
+            or all(a is not None for a in agents)):
+        return detections
+    bg = _background(frames)
+    seen = [t for t, a in enumerate(agents) if a is not None]
+    step = max(1, len(seen) // CALIBRATION_FRAMES)
+    shifts = []
+    for t in seen[::step]:
+        blob = _nearest(_hand_blobs(frames[t], bg), agents[t].xy_px, HAND_GATE_PX)
+        if blob is not None:
+            shifts.append((agents[t].xy_px[0] - blob[0], agents[t].xy_px[1] - blob[1]))
+    dx, dy = np.median(shifts, axis=0) if shifts else (0.0, 0.0)
+    out = list(detections)
+    last, last_t = None, -1
+    for t, dets in enumerate(detections):
+        if dets.agent is not None:
+            last, last_t = dets.agent.xy_px, t
+            continue
+        if last is None:
+            nxt = next((s for s in seen if s > t), None)
+            if nxt is None:
+                continue
+            ref, gap = agents[nxt].xy_px, nxt - t
+        else:
+            ref, gap = last, t - last_t
+        blob = _nearest(_hand_blobs(frames[t], bg), (ref[0] - dx, ref[1] - dy),
+                        HAND_GATE_PX + HAND_GATE_PER_FRAME_PX * gap)
+        if blob is None:
+            continue
+        xy = (blob[0] + float(dx), blob[1] + float(dy))
+        out[t] = replace(dets, agent=Detection("hand", "agent", xy, float("nan"),
+                                               float(np.sqrt(blob[2])), float(blob[2]),
+                                               blob[3]))
+        last, last_t = xy, t
+    return tuple(out)

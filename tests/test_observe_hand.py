@@ -1,0 +1,52 @@
+"""The hand found by background subtraction where the learned segmenter misses it."""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from observe.background import fill_missing_hand
+from observe.records import Detection, FrameDetections
+
+
+def _washed_out_frames(t_n: int = 40, seed: int = 0):
+    """A pale grey hand (radius 7 px) crossing a sky that brightens by 30% until it clips,
+    with a saturated static item and Gaussian noise; and the hand's true centres."""
+    rng = np.random.default_rng(seed)
+    frames, centres = [], []
+    for t in range(t_n):
+        gain = 1.0 + 0.3 * t / (t_n - 1)
+        img = np.full((120, 200, 3), 235.0)
+        cv2.rectangle(img, (150, 90), (165, 105), (255, 0, 255), -1)
+        centre = (30.0 + 3.0 * t, 50.0 + 0.5 * t)
+        cv2.circle(img, (round(centre[0]), round(centre[1])), 7, (175, 175, 175), -1)
+        img = np.clip(img * gain + rng.normal(0.0, 8.0, img.shape), 0, 255)
+        frames.append(cv2.blur(img, (3, 3)).astype(np.uint8))
+        centres.append(centre)
+    return np.stack(frames), np.array(centres)
+
+
+def _hand(xy):
+    return Detection("hand", "agent", (float(xy[0]), float(xy[1])), math.nan, 14.0, 150.0,
+                     (int(xy[0]) - 7, int(xy[1]) - 7, 14, 14))
+
+
+def test_a_missed_hand_is_found_against_the_drifting_background():
+    frames, centres = _washed_out_frames()
+    seen = 10  # the segmenter finds the hand in the first frames only
+    dets = tuple(FrameDetections((), _hand(centres[t]) if t < seen else None)
+                 for t in range(len(frames)))
+    filled = fill_missing_hand(dets, frames)
+    assert all(filled[t] is dets[t] for t in range(seen))
+    found = np.array([d.agent.xy_px for d in filled[seen:]])
+    assert np.abs(found - centres[seen:]).max() < 2.0
+    assert all(d.agent.colour == "hand" for d in filled[seen:])
+    # deterministic, and nothing to do where every frame (or none) shows a hand
+    again = fill_missing_hand(dets, frames)
+    assert [d.agent.xy_px for d in again[seen:]] == [d.agent.xy_px for d in filled[seen:]]
+    every = tuple(FrameDetections((), _hand(c)) for c in centres)
+    assert fill_missing_hand(every, frames) is every
+    none = tuple(FrameDetections((), None) for _ in centres)
+    assert fill_missing_hand(none, frames) is none
