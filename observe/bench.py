@@ -10,7 +10,7 @@ from itertools import islice
 import cv2
 
 from observe.detect import detect_bins
-from observe.pipeline import detect_all, drop_still_decoys
+from observe.pipeline import detect_all, drop_learned_strays
 from observe.track import LEARNED_TRACKING, track
 from world.demonstrator import demonstration_script, run_demonstration
 from world.episode import run_episode
@@ -39,8 +39,9 @@ def perception_fps(quick: bool) -> float:
 
 
 def perception_learned_fps(quick: bool) -> float:
-    """Frames/s of the learned segmentation (network in batches on a second thread, the
-    detector reading the canonical renderings of the batches done) plus tracking, over a
+    """Frames/s of the learned path as `observe_frames` runs it (network in batches on a
+    second thread, the detector reading the canonical renderings of the batches done, the hand
+    found by background subtraction where the network missed it) plus tracking, over a
     `hard` demonstration's frames: two cores (`taskset -c 0` gives the one-core figure); best
     of 3 runs (1 when quick, on its first frames)."""
     import torch
@@ -58,7 +59,7 @@ def perception_learned_fps(quick: bool) -> float:
     for _ in range(1 if quick else 3):
         start = time.perf_counter()
         bins, detections = detect_all(frames, episode.camera, "learned")
-        drop_still_decoys(track(detections, episode.camera, episode.frame_period_s, bins,
-                                LEARNED_TRACKING), frames)
+        drop_learned_strays(track(detections, episode.camera, episode.frame_period_s, bins,
+                                  LEARNED_TRACKING), frames)
         best = max(best, len(frames) / (time.perf_counter() - start))
     return best

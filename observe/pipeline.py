@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from observe.background import fill_missing_hand
 from observe.detect import IncrementalDetector, detect_bins, noise_sigma
 from observe.dtw import DtwResult, dtw
 from observe.fluents import Fluents, fluents_from_tracks
@@ -28,7 +29,7 @@ from observe.segment import (
     match_tracks,
     segment_fluents,
 )
-from observe.track import LEARNED_TRACKING, keep_tracks, track
+from observe.track import LEARNED_TRACKING, drop_floating_rests, keep_tracks, track
 from world.camera import CameraModel
 from world.errors import ImitateError
 
@@ -114,22 +115,27 @@ def detect_all(frames: np.ndarray, camera: CameraModel, perception: str,
                ) -> tuple[tuple[BinObservation, ...], tuple[FrameDetections, ...]]:
     """Bins and per-frame detections, by colour thresholds (`classic`, one thread) or on the
     canonical renderings of the learned segmenter (`learned`, torch imported only then; the
-    network runs on a second thread, `observe.learned.detect_learned`)."""
+    network runs on a second thread, `observe.learned.detect_learned`), the hand added where
+    the segmenter missed it (`observe.background.fill_missing_hand`)."""
     if perception == "classic":
         detector = IncrementalDetector()
         return detect_bins(frames[0], camera), tuple(detector.detect(f) for f in frames)
     from observe.learned import detect_learned, load_weights
 
-    return detect_learned(load_weights(weights, frames.shape[2], frames.shape[1]), frames, camera)
+    bins, detections = detect_learned(load_weights(weights, frames.shape[2], frames.shape[1]),
+                                      frames, camera)
+    return bins, fill_missing_hand(detections, frames)
 
 
-def drop_still_decoys(tracks: Tracks, frames: np.ndarray) -> Tracks:
-    """The tracks less those of static distractors (`observe.learned.still_decoys`): the
-    learned segmenter takes some for items, and a static track is what noise averaging over
-    the episode shows clearly."""
+def drop_learned_strays(tracks: Tracks, frames: np.ndarray) -> Tracks:
+    """On the learned path, the tracks less those of static distractors
+    (`observe.learned.still_decoys`: the segmenter takes some for items, and a static track is
+    what noise averaging over the episode shows clearly), and less the frames where a track
+    rests in mid-air on a distractor it was handed (`observe.track.drop_floating_rests`)."""
     from observe.learned import still_decoys
 
-    return keep_tracks(tracks, [not d for d in still_decoys(tracks, frames)])
+    kept = keep_tracks(tracks, [not d for d in still_decoys(tracks, frames)])
+    return drop_floating_rests(kept)
 
 
 def check_frames(frames: np.ndarray, camera: CameraModel) -> None:
@@ -195,7 +201,7 @@ def _observed(bins: tuple[BinObservation, ...], detections: tuple[FrameDetection
     tracks = track(detections, camera, frame_period_s, bins,
                    LEARNED_TRACKING if learned else None)
     if learned:
-        tracks = drop_still_decoys(tracks, frames)
+        tracks = drop_learned_strays(tracks, frames)
     if not tracks.track_ids:
         raise ImitateError(
             f"no object was found in the {len(detections)} frames of {camera.width_px}x"

@@ -10,9 +10,12 @@ detection nobody claims is first given to an unclaimed track of its colour and s
 At the end, tracks that never moved and were seen only now and then are dropped: static
 shapes that flicker in and out of detection (distractors), not objects; with
 `fragment_size_frac`, so are tracks that much smaller than the largest track (a generated
-scene's items differ in size by at most a factor of 2): specks and torn-off outline pieces;
+scene's items differ in size by at most a factor of 2): specks, torn-off outline pieces and
+the smaller distractors;
 and tracks never seen whole (every view of them a piece of a larger blob): items start
 apart and in view, so such a track is a fragment of one.
+With `min_seen_frac`, tracks seen in too few of the frames between their first and last view
+are dropped too: items are seen whenever in view, a distractor taken for one flickers.
 
 Objects clipped by the hand are measured by fitting the track's known size to the outline
 points that border the background (not the hand): a circle for balls, a square for blocks.
@@ -45,6 +48,10 @@ BLOB_MAX_AREA_RATIO = 1.4  # a blob bigger than its tracks' areas allow holds an
 FRAGMENT_FRAC = 0.75  # closer to a claimed same-colour detection than this times its size
 PHANTOM_STILL_PX = 3.0  # a track whose points all lie this close (or half its size) ...
 PHANTOM_SEEN_FRAC = 0.5  # ... and that was seen in fewer of its frames is dropped
+FLOAT_REST_FRAMES = 30  # a track still (within `FLOAT_STILL_PX`) this many frames ...
+FLOAT_STILL_PX = 2.0
+FLOAT_HEIGHT_SIZES = 3.0  # ... this many of its sizes above the floor line ...
+FLOAT_HAND_SIZES = 3.0  # ... with the hand seen and never this close is on no item
 
 
 @dataclass(frozen=True)
@@ -53,8 +60,8 @@ class TrackConfig:
     by `gate_growth_px` per missed frame (capped at `max_growth_frames`). A detection whose
     shape class differs from the track's costs `shape_penalty_px` more (shape is the least
     reliable cue: a tilted block in flight can look round for a frame). `coast_frames` and
-    `fragment_size_frac` are for pictures where items hide and fragments appear
-    (`LEARNED_TRACKING`)."""
+    `fragment_size_frac` and `min_seen_frac` are for pictures where items hide and fragments
+    and flickering distractors appear (`LEARNED_TRACKING`)."""
 
     gate_px: float = 6.0
     gate_size_frac: float = 0.6
@@ -64,6 +71,7 @@ class TrackConfig:
     shape_penalty_px: float = 8.0
     coast_frames: int = 0
     fragment_size_frac: float = 0.0
+    min_seen_frac: float = 0.0
 
     FIELDS: ClassVar[Rules] = {
         "gate_px": Rule(0.0, 1000.0, "px"),
@@ -76,6 +84,9 @@ class TrackConfig:
                              "where the hand takes it (0: left unseen)"),
         "fragment_size_frac": Rule(0.0, 1.0, doc="tracks under this fraction of the largest "
                                    "track's size are dropped (0: none)"),
+        "min_seen_frac": Rule(0.0, 1.0, doc="tracks seen (or coasted in the hand) in fewer "
+                              "than this fraction of the frames from their first to their last "
+                              "view are dropped (0: none)"),
     }
 
     def validate(self) -> TrackConfig:
@@ -381,9 +392,18 @@ class Tracker:
         return (spread < max(PHANTOM_STILL_PX, 0.5 * tr.size)
                 and len(tr.rows) < PHANTOM_SEEN_FRAC * span)
 
+    def _flickers(self, tr: _Track) -> bool:
+        """A track seen in fewer than `min_seen_frac` of the frames from its first view to its
+        last: the world's items are seen (or coasted in the hand) whenever in view, while a
+        distractor or look-alike the segmenter takes for an item only now and then comes and
+        goes, and may then wander off with an item another track lost."""
+        if not tr.rows:
+            return True
+        return len(tr.rows) < self.cfg.min_seen_frac * (max(tr.rows) - min(tr.rows) + 1)
+
     def finish(self) -> Tracks:
         largest = max((tr.size for tr in self.tracks), default=0.0)
-        kept = [tr for tr in self.tracks if not self._phantom(tr)
+        kept = [tr for tr in self.tracks if not self._phantom(tr) and not self._flickers(tr)
                 and tr.size >= self.cfg.fragment_size_frac * largest]
         t_n, k_n = self.frame, len(kept)
         xy = np.full((t_n, k_n, 2), np.nan)
@@ -395,10 +415,7 @@ class Tracker:
                 angle[t, k] = a
                 partial[t, k] = p
         visible = np.isfinite(xy[..., 0])
-        in_bin = np.full((t_n, k_n), -1, np.int8)
-        last = _forward_fill(xy)
-        for b_i, b in enumerate(self.bins):
-            in_bin[b.contains_px(last)] = b_i
+        in_bin = _in_bins(xy, self.bins)
         return Tracks(
             track_ids=tuple(range(k_n)),
             colour=tuple(tr.colour for tr in kept),
@@ -418,7 +435,7 @@ class Tracker:
 
 
 # The learned segmenter's pictures: items vanish in the hand and specks become tracks.
-LEARNED_TRACKING = TrackConfig(coast_frames=90, fragment_size_frac=0.35)
+LEARNED_TRACKING = TrackConfig(coast_frames=90, fragment_size_frac=0.45, min_seen_frac=0.5)
 
 
 def _fragment_of(d: Detection, claimed: list[tuple[int, Detection]], tracks: list[_Track]
@@ -440,6 +457,53 @@ def _near_box(blob: Blob, preds: Iterable[tuple[int, tuple[float, float], float]
     h, w = blob.mask.shape
     return [(i, (px, py)) for i, (px, py), m in preds if i not in taken
             and blob.x0 - m <= px <= blob.x0 + w + m and blob.y0 - m <= py <= blob.y0 + h + m]
+
+
+def _in_bins(xy_px: np.ndarray, bins: tuple[BinObservation, ...]) -> np.ndarray:
+    """(T, K) index of the bin holding each track's last seen position (T, K, 2), or -1."""
+    in_bin = np.full(xy_px.shape[:2], -1, np.int8)
+    last = _forward_fill(xy_px)
+    for b_i, b in enumerate(bins):
+        in_bin[b.contains_px(last)] = b_i
+    return in_bin
+
+
+def drop_floating_rests(tracks: Tracks) -> Tracks:
+    """The tracks less the stretches where they rest in mid-air: still for `FLOAT_REST_FRAMES`
+    with the centre more than `FLOAT_HEIGHT_SIZES` of the track's sizes above the floor line
+    while the hand, seen, is not holding it: stays `FLOAT_HAND_SIZES` sizes or more away, or
+    travels that far while the track stays put. No item rests
+    unsupported, so such a track was handed a static distractor as its item passed by (a
+    carried item hides in the hand and the distractor is the nearest match); those frames
+    are left unseen. Unchanged without bins (no floor line)."""
+    from observe.segment import rest_runs
+
+    if not tracks.bins:
+        return tracks
+    floor_v_px = min(b.floor_v_px for b in tracks.bins)
+    visible = tracks.visible.copy()
+    for k in range(tracks.n_tracks):
+        seen = np.flatnonzero(visible[:, k])
+        size = max(float(tracks.size_px[k]), 1.0)
+        if len(seen) < FLOAT_REST_FRAMES:
+            continue
+        pts = tracks.xy_px[seen, k]
+        for a, b in rest_runs(pts, FLOAT_STILL_PX, FLOAT_REST_FRAMES):
+            frames = seen[a:b]
+            hand = tracks.agent_xy_px[frames]
+            ok = np.isfinite(hand[:, 0])
+            if floor_v_px - pts[a:b, 1].mean() <= FLOAT_HEIGHT_SIZES * size or not ok.any():
+                continue
+            away = np.linalg.norm(hand[ok] - pts[a:b][ok], axis=1).min()
+            travel = float(np.hypot(*np.ptp(hand[ok], axis=0)))
+            if max(away, travel) >= FLOAT_HAND_SIZES * size:
+                visible[frames, k] = False
+    if (visible == tracks.visible).all():
+        return tracks
+    xy = np.where(visible[..., None], tracks.xy_px, np.nan)
+    return replace(tracks, xy_px=xy, angle_rad=np.where(visible, tracks.angle_rad, np.nan),
+                   visible=visible, partial=tracks.partial & visible,
+                   in_bin=_in_bins(xy, tracks.bins))
 
 
 def _forward_fill(xy: np.ndarray) -> np.ndarray:
