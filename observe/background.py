@@ -33,13 +33,31 @@ CALIBRATION_FRAMES = 24
 
 def _fit_gain(grey: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
     """Gain and offset (a, b) with grey ~ a * ref + b over a fixed pixel sample."""
-    x, y = ref.ravel()[::SAMPLE_STEP], grey.ravel()[::SAMPLE_STEP]
-    a, b = np.polyfit(x.astype(np.float64), y.astype(np.float64), 1)
-    return (float(a), float(b)) if abs(a) > 1e-3 else (1.0, 0.0)
+    x = ref.ravel()[::SAMPLE_STEP].astype(np.float64)
+    y = grey.ravel()[::SAMPLE_STEP].astype(np.float64)
+    x_mean, y_mean = x.mean(), y.mean()
+    dx = x - x_mean
+    spread = float(dx @ dx)
+    if spread <= 0.0:
+        return 1.0, 0.0
+    a = float(dx @ (y - y_mean)) / spread
+    return (a, float(y_mean - a * x_mean)) if abs(a) > 1e-3 else (1.0, 0.0)
 
 
 def _grey(frame: np.ndarray) -> np.ndarray:
-    return frame.mean(axis=2, dtype=np.float32)
+    """The mean of the three channels, float32 (as `frame.mean(axis=2, dtype=np.float32)`, from
+    contiguous planes: a reduction over a length-3 axis is several times slower)."""
+    r, g, b = cv2.split(frame)
+    total = np.add(r, g, dtype=np.float32)
+    total += b
+    total /= np.float32(3)
+    return total
+
+
+def _saturation(frame: np.ndarray) -> np.ndarray:
+    """max - min over the channels, float32."""
+    r, g, b = cv2.split(frame)
+    return cv2.subtract(cv2.max(cv2.max(r, g), b), cv2.min(cv2.min(r, g), b)).astype(np.float32)
 
 
 def _background(frames: np.ndarray) -> np.ndarray:
@@ -59,13 +77,17 @@ def _hand_blobs(frame: np.ndarray, bg: np.ndarray) -> list[tuple[float, float, i
     g = _grey(frame)
     a, b = _fit_gain(g, bg)
     darker = cv2.blur(a * bg + b - g, (BLUR_PX, BLUR_PX))
-    f = frame.astype(np.int16)
-    sat = cv2.blur((f.max(axis=2) - f.min(axis=2)).astype(np.float32), (BLUR_PX, BLUR_PX))
+    sat = cv2.blur(_saturation(frame), (BLUR_PX, BLUR_PX))
     mask = ((darker > HAND_DARKER_GREY) & (sat < HAND_MAX_SATURATION)).astype(np.uint8)
-    n, _, stats, centres = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    x0, y0, w, h = cv2.boundingRect(mask)  # labelling only the box that holds every pixel
+    if not w:
+        return []
+    n, _, stats, centres = cv2.connectedComponentsWithStats(mask[y0 : y0 + h, x0 : x0 + w],
+                                                            connectivity=8)
     lo, hi = HAND_AREA_PX
-    return [(float(centres[i][0]), float(centres[i][1]), int(stats[i, cv2.CC_STAT_AREA]),
-             tuple(int(v) for v in stats[i, :4]))
+    return [(float(centres[i][0]) + x0, float(centres[i][1]) + y0,
+             int(stats[i, cv2.CC_STAT_AREA]),
+             (int(stats[i, 0]) + x0, int(stats[i, 1]) + y0, int(stats[i, 2]), int(stats[i, 3])))
             for i in range(1, n) if lo <= stats[i, cv2.CC_STAT_AREA] <= hi]
 
 
