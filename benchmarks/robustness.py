@@ -161,6 +161,11 @@ def main() -> None:
     parser.add_argument("--json", help="write the results here")
     parser.add_argument("--plot", help="write the PNG plot here")
     args = parser.parse_args()
+    if args.plot:
+        try:
+            import matplotlib  # noqa: F401  (checked before the sweep, not after it)
+        except ImportError:
+            parser.error("--plot needs matplotlib: pip install -e '.[bench]'")
     points = [Point(f"sigma {s:g}", sigma=s) for s in args.sigmas]
     if not args.no_hard:
         points.append(Point("hard", visuals="hard"))
