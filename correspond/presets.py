@@ -11,10 +11,10 @@ the cart in the middle of a 10.5 m arena with the bins at the walls, puts two bl
 side at fixed offsets from it (0.8 and 1.1 m) and uses 60 locations (the most the config
 allows), every side about 25 locations long; a seed draws only the blocks' colours, sizes,
 masses and surfaces, which move the grid and the pits' edges by a few centimetres, so the
-count should vary little from seed to seed (measured on the seeds `docs/results.md` lists, not
-on all). Items drawn anywhere within 2 m of the cart, balls among them (a ball rolls on after
-a push, as far as its draw lets it), gave seed 0 11,797 states on 52 locations and 36,892 on
-56, and seed 1's build had not finished at 2.4 times seed 0's work. Its learning leads A* by
+count varies little from seed to seed (seeds 0-9: 18,600-18,604 states, `docs/results.md`).
+Items drawn anywhere within 2 m of the cart, balls among them (a ball rolls on after a push,
+as far as its draw lets it), gave seed 0 11,797 states on 52 locations and 36,892 on 56, and
+seed 1's build had not finished at 2.4 times seed 0's work. Its learning leads A* by
 the layer-minimum heuristic: with h = 0 an untrained D settles nearly every node of so large
 a model.
 """
