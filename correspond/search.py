@@ -129,7 +129,6 @@ def astar(
     n_acts = np.zeros(n_nodes, np.int64)  # robot actions on the best path found so far
     parent = np.full(n_nodes, -1, np.int64)
     via = np.full(n_nodes, STAY, np.int64)
-    settled = np.zeros(n_nodes, bool)
     reached = []  # settled nodes other than the root, in the order they were settled
     root = start * n_obs + start_index
     best[root] = d[root]
@@ -140,10 +139,9 @@ def astar(
     last = n_obs - 1
     while heap:
         _, g, n, node = pop(heap)
-        if settled[node]:
-            continue
-        settled[node] = True
-        best[node] = -np.inf  # so that no later path looks better: the node is final
+        if best[node] == -np.inf:
+            continue  # settled already
+        best[node] = -np.inf  # settled: no later path looks better, the node is final
         expanded += 1
         if parent[node] >= 0:
             reached.append(node)

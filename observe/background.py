@@ -13,6 +13,7 @@ offset between such blobs and the segmenter's hand where both are found.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import replace
 
 import cv2
@@ -44,26 +45,27 @@ def _fit_gain(grey: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
     return (a, float(y_mean - a * x_mean)) if abs(a) > 1e-3 else (1.0, 0.0)
 
 
-def _grey(frame: np.ndarray) -> np.ndarray:
-    """The mean of the three channels, float32 (as `frame.mean(axis=2, dtype=np.float32)`, from
-    contiguous planes: a reduction over a length-3 axis is several times slower)."""
-    r, g, b = cv2.split(frame)
+def _grey(planes: Sequence[np.ndarray]) -> np.ndarray:
+    """The mean of a frame's three channel planes (`cv2.split`), float32: as
+    `frame.mean(axis=2, dtype=np.float32)`, which, reducing a length-3 axis, is several times
+    slower."""
+    r, g, b = planes
     total = np.add(r, g, dtype=np.float32)
     total += b
     total /= np.float32(3)
     return total
 
 
-def _saturation(frame: np.ndarray) -> np.ndarray:
-    """max - min over the channels, float32."""
-    r, g, b = cv2.split(frame)
+def _saturation(planes: Sequence[np.ndarray]) -> np.ndarray:
+    """max - min over a frame's three channel planes, float32."""
+    r, g, b = planes
     return cv2.subtract(cv2.max(cv2.max(r, g), b), cv2.min(cv2.min(r, g), b)).astype(np.float32)
 
 
 def _background(frames: np.ndarray) -> np.ndarray:
     idx = np.unique(np.linspace(0, len(frames) - 1, min(len(frames), BACKGROUND_FRAMES))
                     .astype(int))
-    greys = np.stack([_grey(frames[t]) for t in idx])
+    greys = np.stack([_grey(cv2.split(frames[t])) for t in idx])
     ref = np.median(greys, axis=0)
     norm = []
     for g in greys:
@@ -74,10 +76,11 @@ def _background(frames: np.ndarray) -> np.ndarray:
 
 def _hand_blobs(frame: np.ndarray, bg: np.ndarray) -> list[tuple[float, float, int, tuple]]:
     """Blobs (centre x, centre y, area, bbox) darker than the background and unsaturated."""
-    g = _grey(frame)
+    planes = cv2.split(frame)
+    g = _grey(planes)
     a, b = _fit_gain(g, bg)
     darker = cv2.blur(a * bg + b - g, (BLUR_PX, BLUR_PX))
-    sat = cv2.blur(_saturation(frame), (BLUR_PX, BLUR_PX))
+    sat = cv2.blur(_saturation(planes), (BLUR_PX, BLUR_PX))
     mask = ((darker > HAND_DARKER_GREY) & (sat < HAND_MAX_SATURATION)).astype(np.uint8)
     x0, y0, w, h = cv2.boundingRect(mask)  # labelling only the box that holds every pixel
     if not w:

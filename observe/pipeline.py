@@ -9,7 +9,7 @@ least a third of an object is visible, behaviour labels per frame), never a live
 from __future__ import annotations
 
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -110,6 +110,20 @@ def choose_perception(first_frame: np.ndarray, perception: str) -> str:
     return "learned" if noise_sigma(first_frame) > AUTO_LEARNED_SIGMA else "classic"
 
 
+def detect_classic(frames: Iterable[np.ndarray], camera: CameraModel
+                   ) -> tuple[tuple[BinObservation, ...], tuple[FrameDetections, ...]]:
+    """Bins (from the first frame) and per-frame detections by colour thresholds, each
+    (H, W, 3) uint8 RGB frame read as it comes, so a stream needs no frame kept."""
+    detector = IncrementalDetector()
+    bins: tuple[BinObservation, ...] = ()
+    detections = []
+    for frame in frames:
+        if not detections:
+            bins = detect_bins(frame, camera)
+        detections.append(detector.detect(frame))
+    return bins, tuple(detections)
+
+
 def detect_all(frames: np.ndarray, camera: CameraModel, perception: str,
                weights: Path | None = None
                ) -> tuple[tuple[BinObservation, ...], tuple[FrameDetections, ...]]:
@@ -118,8 +132,7 @@ def detect_all(frames: np.ndarray, camera: CameraModel, perception: str,
     network runs on a second thread, `observe.learned.detect_learned`), the hand added where
     the segmenter missed it (`observe.background.fill_missing_hand`)."""
     if perception == "classic":
-        detector = IncrementalDetector()
-        return detect_bins(frames[0], camera), tuple(detector.detect(f) for f in frames)
+        return detect_classic(frames, camera)
     from observe.learned import detect_learned, load_weights
 
     bins, detections = detect_learned(load_weights(weights, frames.shape[2], frames.shape[1]),
@@ -176,20 +189,19 @@ def observe_stream(frames: Iterable[np.ndarray], camera: CameraModel, frame_peri
                    ) -> Observation:
     """`observe_frames` with the `classic` segmentation, each (H, W, 3) uint8 RGB frame detected
     as it comes and none kept: the memory of one frame, whatever the episode's length."""
+    def checked(stream: Iterable[np.ndarray]) -> Iterator[np.ndarray]:
+        for t, frame in enumerate(stream):
+            if t == 0:
+                check_frames(frame[None], camera)
+            yield frame
+
     seconds: dict[str, float] = {}
     start = time.perf_counter()
-    detector = IncrementalDetector()
-    bins: tuple[BinObservation, ...] = ()
-    detections = []
-    for frame in frames:
-        if not detections:
-            check_frames(frame[None], camera)
-            bins = detect_bins(frame, camera)
-        detections.append(detector.detect(frame))
+    bins, detections = detect_classic(checked(frames), camera)
     if not detections:
         raise ImitateError("the frame stream is empty; perception needs at least one frame")
     seconds["detect"], start = _lap(start)
-    return _observed(bins, tuple(detections), camera, frame_period_s, seconds, start, "classic")
+    return _observed(bins, detections, camera, frame_period_s, seconds, start, "classic")
 
 
 def _observed(bins: tuple[BinObservation, ...], detections: tuple[FrameDetections, ...],

@@ -14,7 +14,7 @@ from functools import partial
 
 import numpy as np
 
-from world.episode import Episode, EpisodeStream, run_episode
+from world.episode import Episode, EpisodeStream, collect
 from world.hand import time_limit_s
 from world.physics import Physics
 from world.spec import SceneSpec
@@ -45,28 +45,39 @@ def run_demonstration(
     success come back (`Episode.failure` says why it failed; `on_render` as in
     `world.episode.run_episode`). `order` and `bins` fix the order the hand takes the items
     in and the bin each goes into."""
-    return run_episode(spec, "hand", _script(order, bins), seed, max_duration_s=time_limit_s(spec),
-                       progress=progress, on_render=on_render)
+    return collect(demonstration_stream(spec, seed, order, bins, on_render), progress)
 
 
 def demonstration_stream(spec: SceneSpec, seed: int, order: Sequence[int] | None = None,
-                         bins: Sequence[int] | None = None) -> EpisodeStream:
+                         bins: Sequence[int] | None = None,
+                         on_render: Callable[[np.ndarray, np.ndarray], None] | None = None
+                         ) -> EpisodeStream:
     """`run_demonstration` as a stream of frames, for a caller that perceives each frame as it
     is drawn and keeps none (a wide arena's episode is over a gigabyte of frames)."""
     return EpisodeStream(spec, "hand", _script(order, bins), seed,
-                         max_duration_s=time_limit_s(spec))
+                         max_duration_s=time_limit_s(spec), on_render=on_render)
 
 
 def repeated_streams(spec: SceneSpec, seed: int, repeats: int) -> Iterator[EpisodeStream]:
     """`repeated_demonstrations` as streams: run each to its end before asking for the next
     (the repeats follow the first's item order and bins)."""
-    if repeats < 1:
-        raise ValueError(f"repeats={repeats!r} must be at least 1; give 1 for one demonstration")
+    _check_repeats(repeats)
     first = demonstration_stream(spec, seed)
     yield first
-    done = first.outcome()
+    yield from _follow_ups(spec, seed, repeats, first.outcome())
+
+
+def _check_repeats(repeats: int) -> None:
+    if repeats < 1:
+        raise ValueError(f"repeats={repeats!r} must be at least 1; give 1 for one demonstration")
+
+
+def _follow_ups(spec: SceneSpec, seed: int, repeats: int, first: Episode
+                ) -> Iterator[EpisodeStream]:
+    """Repeats 1 to `repeats` - 1: their own seeds, the first's item order and bins."""
+    order, bins = grasp_order(first), end_bins(first)
     for r in range(1, repeats):
-        yield demonstration_stream(spec, repeat_seed(seed, r), grasp_order(done), end_bins(done))
+        yield demonstration_stream(spec, repeat_seed(seed, r), order, bins)
 
 
 def grasp_order(episode: Episode) -> tuple[int, ...]:
@@ -91,11 +102,8 @@ def repeated_demonstrations(spec: SceneSpec, seed: int, repeats: int,
     """`repeats` demonstrations of one layout, one at a time (each episode's frames are large:
     perceive one and drop it before the next): the first with `seed` (or `first`, if it was
     already run), the others with `repeat_seed`, the first's item order and its items' bins."""
-    if repeats < 1:
-        raise ValueError(f"repeats={repeats!r} must be at least 1; give 1 for one demonstration")
+    _check_repeats(repeats)
     if first is None:
         first = run_demonstration(spec, seed)
-    order, bins = grasp_order(first), end_bins(first)
     yield first
-    for r in range(1, repeats):
-        yield run_demonstration(spec, repeat_seed(seed, r), order=order, bins=bins)
+    yield from (collect(stream) for stream in _follow_ups(spec, seed, repeats, first))

@@ -125,7 +125,7 @@ class EpisodeStream:
         self._renderer = Renderer(self.spec, visuals_rng)
         self._drift = Drift.draw(self.spec.visuals, visuals_rng)
         self._script = script
-        self._render = render
+        self.render = render  # whether frames are drawn
         self._on_render = on_render
         self.max_frames = int(round(max_duration_s * self.spec.physics.frame_rate_hz))
         self.camera: CameraModel = self._renderer.camera
@@ -149,7 +149,7 @@ class EpisodeStream:
             nonlocal events_seen
             t = len(labels)
             image = mask = None
-            if self._render:
+            if self.render:
                 img, mask = self._renderer.render(physics)
                 if self._on_render is not None:
                     self._on_render(img, mask)
@@ -230,11 +230,18 @@ def run_episode(
     on_render: Callable[[np.ndarray, np.ndarray], None] | None = None,
     as_png: bool = False,
 ) -> Episode:
-    """An `EpisodeStream` run to its end and held in memory as one `Episode` (for callers that
-    want every frame at once: tests, the Python API, perception); `as_png` keeps each frame as
-    a PNG file instead (`Episode.frames_png`, for a log: memory of a few KB a frame)."""
-    stream = EpisodeStream(spec, agent, script, seed, max_duration_s, render, on_render)
+    """An `EpisodeStream` run to its end and held in memory as one `Episode` (`collect`)."""
+    return collect(EpisodeStream(spec, agent, script, seed, max_duration_s, render, on_render),
+                   progress, as_png)
+
+
+def collect(stream: EpisodeStream, progress: Callable[[int], None] | None = None,
+            as_png: bool = False) -> Episode:
+    """The stream run to its end and held as one `Episode` (for callers that want every frame
+    at once: tests, the Python API, perception); `as_png` keeps each frame as a PNG file
+    instead (`Episode.frames_png`, for a log: memory of a few KB a frame) and no masks."""
     h, w = stream.spec.camera.height_px, stream.spec.camera.width_px
+    render = stream.render
     # Room for the longest episode, written in place: pages never written are never resident,
     # and the episode is not held twice as it would be by stacking a list of frames.
     size = stream.max_frames + 1 if render and not as_png else 0
@@ -253,6 +260,6 @@ def run_episode(
         n = frame.index + 1
         if progress is not None:
             progress(n)
-    episode = stream.outcome(frames[: min(n, size)], masks[: min(n, size)], np.stack(states),
-                             np.stack(actions), np.array(rewards))
+    episode = stream.outcome(frames[:n], masks[:n], np.stack(states), np.stack(actions),
+                             np.array(rewards))
     return replace(episode, frames_png=tuple(pngs)) if pngs else episode
