@@ -38,10 +38,10 @@ def _fit_gain(grey: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
     y = grey.ravel()[::SAMPLE_STEP].astype(np.float64)
     x_mean, y_mean = x.mean(), y.mean()
     dx = x - x_mean
-    spread = float(dx @ dx)
+    spread = float(np.square(dx).sum())  # not `dx @ dx`: BLAS threads stall on a busy machine
     if spread <= 0.0:
         return 1.0, 0.0
-    a = float(dx @ (y - y_mean)) / spread
+    a = float((dx * (y - y_mean)).sum()) / spread
     return (a, float(y_mean - a * x_mean)) if abs(a) > 1e-3 else (1.0, 0.0)
 
 
@@ -101,44 +101,61 @@ def _nearest(blobs, xy, gate_px):
     return best
 
 
-def fill_missing_hand(detections: tuple[FrameDetections, ...], frames: np.ndarray
-                      ) -> tuple[FrameDetections, ...]:
-    """Detections (T) with a hand found by background subtraction in the frames (T, H, W, 3)
-    uint8 RGB where the segmenter found none; unchanged where no frame shows a hand (a
-    pusher scene) or every frame does."""
-    agents = [d.agent for d in detections]
-    if (not any(a is not None and a.colour == "hand" for a in agents)
-            or all(a is not None for a in agents)):
-        return detections
-    bg = _background(frames)
-    seen = [t for t, a in enumerate(agents) if a is not None]
-    step = max(1, len(seen) // CALIBRATION_FRAMES)
-    shifts = []
-    for t in seen[::step]:
-        blob = _nearest(_hand_blobs(frames[t], bg), agents[t].xy_px, HAND_GATE_PX)
-        if blob is not None:
-            shifts.append((agents[t].xy_px[0] - blob[0], agents[t].xy_px[1] - blob[1]))
-    dx, dy = np.median(shifts, axis=0) if shifts else (0.0, 0.0)
-    out = list(detections)
-    last, last_t = None, -1
-    for t, dets in enumerate(detections):
-        if dets.agent is not None:
-            last, last_t = dets.agent.xy_px, t
-            continue
-        if last is None:
-            nxt = next((s for s in seen if s > t), None)
-            if nxt is None:
+class HandSearch:
+    """The hand where the segmenter found none, in two steps so that the frames can be
+    searched as their detections come in (while the network works on later ones): `look(t)`
+    at frames without a hand, in any order, then `fill(detections)`; frames not looked at are
+    searched then. The background is made at the first search."""
+
+    def __init__(self, frames: np.ndarray):
+        self._frames = frames
+        self._bg: np.ndarray | None = None
+        self._blobs: dict[int, list] = {}
+
+    def look(self, t: int) -> list[tuple[float, float, int, tuple]]:
+        """Frame t's hand-like blobs (`_hand_blobs`), found once."""
+        if t not in self._blobs:
+            if self._bg is None:
+                self._bg = _background(self._frames)
+            self._blobs[t] = _hand_blobs(self._frames[t], self._bg)
+        return self._blobs[t]
+
+    def fill(self, detections: tuple[FrameDetections, ...]) -> tuple[FrameDetections, ...]:
+        """Detections (T) with a hand found where the segmenter found none; unchanged where no
+        frame shows a hand (a pusher scene) or every frame does."""
+        agents = [d.agent for d in detections]
+        if (not any(a is not None and a.colour == "hand" for a in agents)
+                or all(a is not None for a in agents)):
+            return detections
+        seen = [t for t, a in enumerate(agents) if a is not None]
+        step = max(1, len(seen) // CALIBRATION_FRAMES)
+        shifts = []
+        for t in seen[::step]:
+            blob = _nearest(self.look(t), agents[t].xy_px, HAND_GATE_PX)
+            if blob is not None:
+                shifts.append((agents[t].xy_px[0] - blob[0], agents[t].xy_px[1] - blob[1]))
+        dx, dy = np.median(shifts, axis=0) if shifts else (0.0, 0.0)
+        out = list(detections)
+        last, last_t = None, -1
+        for t, dets in enumerate(detections):
+            if dets.agent is not None:
+                last, last_t = dets.agent.xy_px, t
                 continue
-            ref, gap = agents[nxt].xy_px, nxt - t
-        else:
-            ref, gap = last, t - last_t
-        blob = _nearest(_hand_blobs(frames[t], bg), (ref[0] - dx, ref[1] - dy),
-                        HAND_GATE_PX + HAND_GATE_PER_FRAME_PX * gap)
-        if blob is None:
-            continue
-        xy = (blob[0] + float(dx), blob[1] + float(dy))
-        out[t] = replace(dets, agent=Detection("hand", "agent", xy, float("nan"),
-                                               float(np.sqrt(blob[2])), float(blob[2]),
-                                               blob[3]))
-        last, last_t = xy, t
-    return tuple(out)
+            if last is None:
+                nxt = next((s for s in seen if s > t), None)
+                if nxt is None:
+                    continue
+                ref, gap = agents[nxt].xy_px, nxt - t
+            else:
+                ref, gap = last, t - last_t
+            blob = _nearest(self.look(t), (ref[0] - dx, ref[1] - dy),
+                            HAND_GATE_PX + HAND_GATE_PER_FRAME_PX * gap)
+            if blob is None:
+                continue
+            xy = (blob[0] + float(dx), blob[1] + float(dy))
+            out[t] = replace(dets, agent=Detection("hand", "agent", xy, float("nan"),
+                                                   float(np.sqrt(blob[2])), float(blob[2]),
+                                                   blob[3]))
+            last, last_t = xy, t
+        return tuple(out)
+

@@ -1,6 +1,6 @@
 """A learned segmenter (torch): camera frames -> per-pixel classes -> a canonical rendering in
 the renderer's own flat colours, which the classic detector then reads as a clean frame (as
-colour codes, `observe.detect.CodeDetector`, the network a batch ahead on a second thread).
+colour codes, `observe.detect.CodeDetector`, the network batches ahead on a second thread).
 
 The network tells figure from ground (object, ball marker, hand palm and fingers, pusher, bin
 fill, background); an object pixel's colour is the palette hue of the box-filtered frame
@@ -22,7 +22,9 @@ from __future__ import annotations
 import itertools
 import math
 import os
+from collections import deque
 from collections.abc import Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import closing
 from dataclasses import asdict, dataclass
 from importlib import resources
@@ -35,6 +37,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from observe.background import HandSearch
 from observe.detect import HUE_CLASS, CodeDetector, IncrementalDetector, detect_bins, is_noisy
 from observe.records import BinObservation, FrameDetections, Tracks
 from world.camera import CameraModel
@@ -56,6 +59,7 @@ VERSION = 1
 DEFAULT_WEIGHTS = "segmenter.pt"
 MIN_EPISODES = len(TASKS)
 BATCH_FRAMES = 16  # fastest per frame on this CPU; fewer calls into torch per frame
+AHEAD_BATCHES = 8  # how far the network may run ahead of the detector (readings held: 29 MB)
 # Torch's own threads: the network's 16-channel convolutions are too small to split across
 # threads (a second costs more CPU than it saves); the second core runs the network beside
 # the detector instead (`detect_learned`).
@@ -335,10 +339,10 @@ class Classified:
 
 def _raw_stem(net: SegmenterNet) -> tuple[torch.Tensor, torch.Tensor]:
     """The stem's weight and bias for raw 0-255 pixels: the input scaling folded in, so
-    frames go to the network with one uint8 -> float conversion."""
+    frames go to the network with one uint8 -> float conversion. The weight is contiguous
+    (a tenth faster here than channels-last, the same numbers)."""
     w, b = net.stem.weight, net.stem.bias
-    return ((w / 255.0).contiguous(memory_format=torch.channels_last),
-            b - 0.5 * w.sum(dim=(1, 2, 3)))
+    return (w / 255.0).contiguous(), b - 0.5 * w.sum(dim=(1, 2, 3))
 
 
 def _quarter_logits(net: SegmenterNet, stem: tuple[torch.Tensor, torch.Tensor],
@@ -401,31 +405,41 @@ def usable_cores() -> int:
 def detect_learned(net: SegmenterNet, frames: np.ndarray, camera: CameraModel,
                    batch: int = BATCH_FRAMES
                    ) -> tuple[tuple[BinObservation, ...], tuple[FrameDetections, ...]]:
-    """Bins and per-frame detections of (T, H, W, 3) frames through the segmenter: the
-    network classifies batches of `batch` frames (`_classified_batches`) while this thread
-    reads the canonical renderings of the batches already classified."""
+    """Bins and per-frame detections of (T, H, W, 3) frames through the segmenter, the hand
+    added by background subtraction where the network missed it (`HandSearch`): the network
+    classifies batches of `batch` frames (`_classified_batches`) while this thread reads the
+    canonical renderings of the batches already classified and, once a hand has been seen,
+    searches the frames without one."""
     out: list[FrameDetections] = []
+    hands = HandSearch(frames)
+    hand_seen = False
     with closing(_classified_batches(net, frames, batch, usable_cores() >= 2)) as batches:
         for a, seen in batches:
             if a == 0:
                 bins = bins_from_classes(seen.classes[0], frames[:15], camera)
                 read = _canonical_reader(seen, frames[0])
-            out.extend(read(seen, k, frames[a + k]) for k in range(len(seen.classes)))
-    return bins, tuple(out)
+            for k in range(len(seen.classes)):
+                dets = read(seen, k, frames[a + k])
+                out.append(dets)
+                if dets.agent is None:
+                    if hand_seen:
+                        hands.look(a + k)
+                elif dets.agent.colour == "hand":
+                    hand_seen = True
+    return bins, hands.fill(tuple(out))
 
 
 def _classified_batches(net: SegmenterNet, frames: np.ndarray, batch: int,
                         second_thread: bool) -> Iterator[tuple[int, Classified]]:
     """(first frame, reading) of each batch of `batch` frames, in order. With
-    `second_thread` the network runs ahead on a thread of its own, so it and the caller's
-    work share two cores (torch and OpenCV release the GIL); else in turn with the caller.
-    Torch runs on one thread either way (`INFERENCE_THREADS`; the caller's setting is
-    restored). The batches are the same either way, and so are the outputs."""
-    from concurrent.futures import ThreadPoolExecutor
-
+    `second_thread` the network runs up to `AHEAD_BATCHES` batches ahead on a thread of its
+    own, so it and the caller's work share two cores (torch and OpenCV release the GIL); else
+    in turn with the caller. Torch runs on one thread either way (`INFERENCE_THREADS`; the
+    caller's setting is restored). The batches are the same either way, and so are the
+    outputs."""
     with torch.inference_mode():
         stem = _raw_stem(net)
-    starts = range(0, len(frames), batch)
+    starts = iter(range(0, len(frames), batch))
     if not second_thread:
         threads = torch.get_num_threads()
         torch.set_num_threads(INFERENCE_THREADS)
@@ -437,10 +451,15 @@ def _classified_batches(net: SegmenterNet, frames: np.ndarray, batch: int,
         return
     pool = ThreadPoolExecutor(1, initializer=torch.set_num_threads,
                               initargs=(INFERENCE_THREADS,))
+
+    def submit(a: int) -> tuple[int, Future]:
+        return a, pool.submit(_classify_batch, net, stem, frames[a : a + batch])
+
     try:
-        futures = [pool.submit(_classify_batch, net, stem, frames[a : a + batch])
-                   for a in starts]
-        for a, future in zip(starts, futures, strict=True):
+        pending = deque(submit(a) for a in itertools.islice(starts, AHEAD_BATCHES))
+        while pending:
+            a, future = pending.popleft()
+            pending.extend(submit(b) for b in itertools.islice(starts, 1))
             yield a, future.result()
     finally:
         pool.shutdown(cancel_futures=True)

@@ -15,7 +15,6 @@ from pathlib import Path
 
 import numpy as np
 
-from observe.background import fill_missing_hand
 from observe.detect import IncrementalDetector, detect_bins, noise_sigma
 from observe.dtw import DtwResult, dtw
 from observe.fluents import Fluents, fluents_from_tracks
@@ -129,15 +128,14 @@ def detect_all(frames: np.ndarray, camera: CameraModel, perception: str,
                ) -> tuple[tuple[BinObservation, ...], tuple[FrameDetections, ...]]:
     """Bins and per-frame detections, by colour thresholds (`classic`, one thread) or on the
     canonical renderings of the learned segmenter (`learned`, torch imported only then; the
-    network runs on a second thread, `observe.learned.detect_learned`), the hand added where
-    the segmenter missed it (`observe.background.fill_missing_hand`)."""
+    network runs on a second thread and the hand is added where it missed it,
+    `observe.learned.detect_learned`)."""
     if perception == "classic":
         return detect_classic(frames, camera)
     from observe.learned import detect_learned, load_weights
 
-    bins, detections = detect_learned(load_weights(weights, frames.shape[2], frames.shape[1]),
-                                      frames, camera)
-    return bins, fill_missing_hand(detections, frames)
+    return detect_learned(load_weights(weights, frames.shape[2], frames.shape[1]), frames,
+                          camera)
 
 
 def drop_learned_strays(tracks: Tracks, frames: np.ndarray) -> Tracks:

@@ -12,6 +12,7 @@ import pytest
 import torch
 
 from imitate.cli import main
+from observe.background import HandSearch
 from observe.detect import CodeDetector, IncrementalDetector
 from observe.learned import (
     BIN,
@@ -117,8 +118,9 @@ def test_shipped_weights_find_the_items_of_a_hard_frame(hard_data):
 
 
 def _same_detections(a, b) -> bool:
-    """Frame detections equal field by field, outline points included."""
-    return a == b and all(
+    """Frame detections equal field by field (as their reprs: a filled-in hand's depth is
+    NaN), outline points included."""
+    return repr(a) == repr(b) and all(
         (p.edge_px is None) == (q.edge_px is None)
         and (p.edge_px is None or np.array_equal(p.edge_px, q.edge_px))
         for fa, fb in zip(a, b, strict=True) for p, q in zip(fa.objects, fb.objects, strict=True))
@@ -140,9 +142,11 @@ def test_the_detector_reads_the_codes_as_it_reads_the_rgb_rendering(hard_data):
 
 
 def test_the_network_thread_changes_no_detection(hard_data, monkeypatch):
-    """The network runs a batch ahead on a second thread (on one core, in turn): the bins and
-    detections equal those of classifying every frame first and reading them after, for any
-    batch size; torch's thread count is the caller's after."""
+    """The network runs batches ahead on a second thread (on one core, in turn) and the hand
+    is searched for as detections come: the bins and detections equal those of classifying
+    every frame first, reading them after and filling in the hand last, for any batch size
+    (more batches than the network may run ahead); torch's thread count is the caller's
+    after."""
     import observe.learned
 
     _, episode, _ = hard_data
@@ -153,7 +157,8 @@ def test_the_network_thread_changes_no_detection(hard_data, monkeypatch):
         monkeypatch.setattr(observe.learned, "usable_cores", lambda n=cores: n)
         seen = classify(net, frames, batch)
         read_codes = CodeDetector(CODE_RGB)
-        one = tuple(read_codes.detect(canonical_codes(seen, t, f)) for t, f in enumerate(frames))
+        one = HandSearch(frames).fill(tuple(read_codes.detect(canonical_codes(seen, t, f))
+                                            for t, f in enumerate(frames)))
         bins, dets = detect_learned(net, frames, camera, batch)
         assert bins == bins_from_classes(seen.classes[0], frames[:15], camera)
         assert _same_detections(dets, one)

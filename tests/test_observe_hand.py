@@ -7,7 +7,7 @@ import math
 import cv2
 import numpy as np
 
-from observe.background import fill_missing_hand
+from observe.background import HandSearch
 from observe.records import Detection, FrameDetections
 
 
@@ -38,15 +38,21 @@ def test_a_missed_hand_is_found_against_the_drifting_background():
     seen = 10  # the segmenter finds the hand in the first frames only
     dets = tuple(FrameDetections((), _hand(centres[t]) if t < seen else None)
                  for t in range(len(frames)))
-    filled = fill_missing_hand(dets, frames)
+    filled = HandSearch(frames).fill(dets)
     assert all(filled[t] is dets[t] for t in range(seen))
     found = np.array([d.agent.xy_px for d in filled[seen:]])
     assert np.abs(found - centres[seen:]).max() < 2.0
     assert all(d.agent.colour == "hand" for d in filled[seen:])
     # deterministic, and nothing to do where every frame (or none) shows a hand
-    again = fill_missing_hand(dets, frames)
+    again = HandSearch(frames).fill(dets)
     assert [d.agent.xy_px for d in again[seen:]] == [d.agent.xy_px for d in filled[seen:]]
+    # frames searched ahead, in any order, as `detect_learned` does, give the same hands
+    ahead = HandSearch(frames)
+    for t in reversed(range(seen, len(frames))):
+        ahead.look(t)
+    assert [d.agent.xy_px for d in ahead.fill(dets)[seen:]] == [d.agent.xy_px
+                                                                 for d in filled[seen:]]
     every = tuple(FrameDetections((), _hand(c)) for c in centres)
-    assert fill_missing_hand(every, frames) is every
+    assert HandSearch(frames).fill(every) is every
     none = tuple(FrameDetections((), None) for _ in centres)
-    assert fill_missing_hand(none, frames) is none
+    assert HandSearch(frames).fill(none) is none
