@@ -11,7 +11,8 @@ kinematics alone, and labels every frame with the same `label_of`:
 - carried: the hand stays within reach and the hand-to-object offset holds still (looser while
   the hand clips the object), over a run in which the hand travels; the run starts where the
   hand last came to rest before lifting (a grasp needs a still hand). On noisy tracks the
-  lift counts from the hand's lowest point, the item rests until the grasp, and the run ends
+  grasp is the middle of the hand's still stretch between its descent and its lift (the
+  hand settles, closes, pauses and lifts), the item rests until the grasp, and the run ends
   at the release a two-regime fit finds (held by the hand, then in free flight), or, for an
   item set down (still where the hand left it), where it came to rest; it rests from there
   while the hand leaves.
@@ -92,6 +93,7 @@ class SegmentConfig:
     grasp_rest_radius_m: float = 0.02
     noisy_settle_extra_frames: int = 2
     set_down_frames: int = 5
+    grasp_window_frames: int = 20
 
     FIELDS: ClassVar[Rules] = {
         "gravity_mps2": Rule(0.0, 50.0, "m/s^2", open_lo=True),
@@ -125,6 +127,8 @@ class SegmentConfig:
                                           "the truth's settling frames to end a bounce"),
         "set_down_frames": Rule(1, 10_000, doc="a noisy item still this many frames past a "
                                 "carry's end was set down where it came to rest"),
+        "grasp_window_frames": Rule(3, 1000, doc="frames either side of a noisy carry's "
+                                    "start searched for the hand's still stretch"),
         "grasp_rest_radius_m": Rule(0.0, 1.0, "m", doc="a noisy item this close to where it "
                                     "is grasped rests until the grasp"),
     }
@@ -323,6 +327,40 @@ def release_onset(xy_m: np.ndarray, hand_xy_m: np.ndarray, end: int, gravity_mps
     return best
 
 
+def hold_fit(y: np.ndarray, min_samples: int = 6) -> tuple[int, int] | None:
+    """Breakpoints (b1, b2), b1 <= b2, of the continuous piecewise-linear least-squares fit
+    to a (T,) series (NaN samples left out) that moves at one rate up to b1, holds still over
+    [b1, b2] and moves at another rate from b2; None when fewer than `min_samples` samples
+    are finite. All breakpoint pairs are tried at once through their normal equations."""
+    n = len(y)
+    ok = np.isfinite(y)
+    if ok.sum() < min_samples or n < 5:
+        return None
+    t = np.arange(n, dtype=np.float64)
+    b1, b2 = np.triu_indices(n - 4)
+    b1, b2 = b1 + 2, b2 + 2
+    a = np.stack([np.ones((len(b1), n)), np.minimum(t - b1[:, None], 0.0),
+                  np.maximum(t - b2[:, None], 0.0)], axis=2) * ok[None, :, None]
+    yy = np.where(ok, y, 0.0)
+    coef = np.einsum("pij,pj->pi", np.linalg.pinv(np.einsum("pni,pnj->pij", a, a)),
+                     np.einsum("pni,n->pi", a, yy))
+    err = (((np.einsum("pni,pi->pn", a, coef) - yy) * ok) ** 2).sum(axis=1)
+    best = int(np.argmin(err))
+    return int(b1[best]), int(b2[best])
+
+
+def grasp_frame(hand_y_m: np.ndarray, start: int, window_frames: int) -> int:
+    """The grasp of a noisy carry whose offset test begins near `start`: the middle of the
+    hand's still stretch between its descent and its lift (`hold_fit` of the hand's measured
+    (T,) height, NaN where unseen, over `window_frames` either side of `start`). The hand
+    comes to rest over the item, closes and lifts; the closing itself is not seen, and noise
+    blurs where the still stretch begins and ends much less than it blurs single steps.
+    `start` when the hand is seen too little to fit."""
+    lo = max(start - window_frames, 0)
+    fit = hold_fit(hand_y_m[lo : start + window_frames])
+    return start if fit is None else lo + (fit[0] + fit[1]) // 2
+
+
 def set_down(start: int, end: int, rests: list[tuple[int, int]], xy_m: np.ndarray,
              after_frames: int, radius_m: float) -> int:
     """The end of a carry [start, end) on a noisy track where the item was set down: the
@@ -383,6 +421,9 @@ def _carried(p: np.ndarray, fl: Fluents, cfg: SegmentConfig, hand: np.ndarray,
             travel = np.linalg.norm(hand[a:b] - hand[a], axis=-1).max()
             if travel > cfg.carry_travel_m:
                 start = a + _grasp_offset(hand[a:b], hand_step[a:b], cfg, noisy)
+                if noisy:
+                    start = min(grasp_frame(fl.agent_xy_m[:, 1], start, cfg.grasp_window_frames),
+                                b - 1)
                 if noisy and b < t_n:
                     b = max(start + 1, release_onset(fl.raw_xy_m[:, k], hand, b,
                                                      cfg.gravity_mps2, fl.frame_period_s,

@@ -1,6 +1,7 @@
 """Behaviour segmentation from kinematics against the truth's labels on real demonstrations."""
 
 import importlib.util
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -251,3 +252,23 @@ def test_a_noisy_item_set_down_is_let_go_where_it_came_to_rest():
     assert set_down(5, 30, [(20, 30)], xy, 5, 0.02) == 30
     assert set_down(5, 30, [(20, 60)], np.zeros((60, 2)), 5, 0.02) == 20
     assert set_down(5, 30, [], xy, 5, 0.02) == 30
+
+
+def test_a_noisy_grasp_is_dated_mid_way_between_the_hands_arrival_and_its_lift():
+    """The hand settles over the item (frame 10), closes, pauses and lifts it (frame 20); seen
+    with 1.5 cm of noise, as the hard pictures' hand is, its frame-to-frame steps never look
+    still, but its descend / hold / rise fit does: the carry starts mid-way (15-16; the lift
+    eases in)."""
+    from observe.fluents import finite_runs
+    from observe.segment import hold_fit
+
+    for seed in range(4):
+        fl = _set_down_fluents(seed)
+        hand = fl.agent_xy_m + np.random.default_rng(10 + seed).normal(0.0, 0.015, (140, 2))
+        runs = finite_runs(kinematic_facts(replace(fl, agent_xy_m=hand)).carried[:, 0])
+        assert len(runs) == 1 and runs[0][0] in (15, 16)
+    y = np.concatenate([np.linspace(1.0, 0.5, 11), np.full(9, 0.5), np.linspace(0.5, 0.9, 10)])
+    assert hold_fit(y) == (10, 20)
+    y[::3] = np.nan
+    assert hold_fit(y) == (10, 20)
+    assert hold_fit(np.full(30, np.nan)) is None
