@@ -7,7 +7,9 @@ kinematics alone, and labels every frame with the same `label_of`:
   and the previous one, and so does a wider (3-frame) one that averages pixel noise away; an
   impact counts as contact, the two frames before it do not (they carry its kink).
 - impact: a kink in the trajectory (velocity change beyond free flight) where the object's own
-  approach speed along the kink's normal exceeds `IMPACT_SPEED_MPS`.
+  approach speed along the kink's normal exceeds `IMPACT_SPEED_MPS`; on noisy tracks the
+  kink is read off the raw positions by a fit of two parabolas that meet at it
+  (`kink_impacts`), as smoothing would spread it over its window.
 - carried: the hand stays within reach and the hand-to-object offset holds still (looser while
   the hand clips the object), over a run in which the hand travels; the run starts where the
   hand last came to rest before lifting (a grasp needs a still hand). On noisy tracks the
@@ -38,7 +40,7 @@ from dataclasses import dataclass, replace
 from typing import ClassVar
 
 import numpy as np
-from scipy.ndimage import binary_closing, binary_dilation, median_filter
+from scipy.ndimage import binary_closing, binary_dilation, maximum_filter1d, median_filter
 from scipy.optimize import linear_sum_assignment
 from scipy.signal import savgol_filter
 
@@ -94,6 +96,7 @@ class SegmentConfig:
     noisy_settle_extra_frames: int = 2
     set_down_frames: int = 5
     grasp_window_frames: int = 20
+    impact_half_frames: int = 10
 
     FIELDS: ClassVar[Rules] = {
         "gravity_mps2": Rule(0.0, 50.0, "m/s^2", open_lo=True),
@@ -129,6 +132,8 @@ class SegmentConfig:
                                 "carry's end was set down where it came to rest"),
         "grasp_window_frames": Rule(3, 1000, doc="frames either side of a noisy carry's "
                                     "start searched for the hand's still stretch"),
+        "impact_half_frames": Rule(2, 100, doc="frames either side of a break that a noisy "
+                                   "track's two-parabola impact fit reads"),
         "grasp_rest_radius_m": Rule(0.0, 1.0, "m", doc="a noisy item this close to where it "
                                     "is grasped rests until the grasp"),
     }
@@ -263,6 +268,35 @@ def _impacts(p: np.ndarray, fl: Fluents, cfg: SegmentConfig) -> np.ndarray:
         if approach > IMPACT_SPEED_MPS and t + 1 < len(p):
             impact[t + 1, k] = True
     return impact
+
+
+def kink_impacts(raw_xy_m: np.ndarray, dt: float, half_frames: int, kink_mps: float
+                 ) -> np.ndarray:
+    """(T, K) impacts on noisy tracks, from the measured (T, K, 2) positions: at each frame,
+    the least-squares fit over `half_frames` either side of two parabolas that meet there
+    (the position is continuous, the velocity may jump) gives the velocities arriving and
+    leaving; an impact is where the jump is largest within the window, beyond `kink_mps`,
+    and the arriving velocity runs into it faster than `IMPACT_SPEED_MPS`. Smoothing first
+    would spread the kink over its window: the fit dates it from the raw samples. Windows
+    with a NaN sample find nothing."""
+    t_n, k_n = raw_xy_m.shape[:2]
+    out = np.zeros((t_n, k_n), dtype=bool)
+    w = 2 * half_frames + 1
+    if t_n < w + 1:
+        return out
+    s = np.arange(-half_frames, half_frames + 1, dtype=np.float64)
+    before, after = np.minimum(s, 0.0), np.maximum(s, 0.0)
+    rows = np.linalg.pinv(np.stack([np.ones_like(s), before, before**2, after, after**2], 1))
+    win = np.lib.stride_tricks.sliding_window_view(raw_xy_m, w, axis=0)  # (T-w+1, K, 2, w)
+    v_in, v_out = win @ rows[1] / dt, win @ rows[3] / dt  # (T-w+1, K, 2)
+    jump = v_out - v_in
+    size = np.linalg.norm(jump, axis=-1)
+    approach = -(v_in * jump).sum(axis=-1) / np.maximum(size, 1e-12)
+    size = np.nan_to_num(size)
+    peak = ((size == maximum_filter1d(size, w, axis=0)) & (size > kink_mps)
+            & (np.nan_to_num(approach) > IMPACT_SPEED_MPS))
+    out[half_frames : half_frames + len(peak)] = peak
+    return out
 
 
 def _frames_since(flags: np.ndarray) -> np.ndarray:
@@ -595,6 +629,10 @@ def kinematic_facts(fl: Fluents, config: SegmentConfig | None = None) -> FactArr
     wide[:h], wide[-h:] = wide[h], wide[-h - 1]
     contact &= np.linalg.norm(wide - g, axis=-1) / (dt * dt) > cfg.free_tol_mps2
     own = _impacts(p, fl, cfg)
+    if noise_m > 0:
+        noisy = measurement_noise(fl.raw_xy_m) > cfg.noisy_position_m
+        own[:, noisy] = kink_impacts(fl.raw_xy_m[:, noisy], dt, cfg.impact_half_frames,
+                                     cfg.kink_mps)
     carried = _carried(p, fl, cfg, agent, noisy=noise_m > 0, rests=rests)
     near_clipped = binary_dilation(fl.partial, np.ones((5, 1), dtype=bool))
     own &= ~carried & ~near_clipped

@@ -272,3 +272,26 @@ def test_a_noisy_grasp_is_dated_mid_way_between_the_hands_arrival_and_its_lift()
     y[::3] = np.nan
     assert hold_fit(y) == (10, 20)
     assert hold_fit(np.full(30, np.nan)) is None
+
+
+def test_a_noisy_impact_is_dated_where_the_velocity_jumps():
+    """A ball dropped onto the floor seen with 3-5 mm of noise: the two-parabola fit on the
+    raw positions finds the first impact on the frame the noise-free track's kink shows it
+    (smoothing first spreads the kink and dates it several frames early, or loses it)."""
+    from observe.segment import kink_impacts
+
+    first = np.flatnonzero(kinematic_facts(_bounce_fluents(0.0)).impact[:, 0])[0]
+    for sigma_m in (0.003, 0.005):
+        for seed in range(4):
+            found = np.flatnonzero(kinematic_facts(_bounce_fluents(sigma_m, seed)).impact[:, 0])
+            assert len(found) and abs(found[0] - first) <= 1
+    # straight free flight has no kink; a gap in the window hides one
+    dt = 1 / 30
+    t = np.arange(60)[:, None] * dt
+    flight = np.concatenate([1.0 * t, 2.0 + 3.0 * t - 4.905 * t * t], axis=1)[:, None, :]
+    assert not kink_impacts(flight, dt, 10, 0.45).any()
+    fl = _bounce_fluents(0.003)
+    raw = fl.raw_xy_m.copy()
+    assert kink_impacts(raw, dt, 10, 0.45)[first - 1 : first + 2].any()
+    raw[first, 0] = np.nan
+    assert not kink_impacts(raw, dt, 10, 0.45)[first - 1 : first + 2].any()
