@@ -93,7 +93,7 @@ class SegmentConfig:
     rest_min_frames: int = 8
     release_look_frames: int = 12
     grasp_rest_radius_m: float = 0.02
-    noisy_settle_extra_frames: int = 2
+    noisy_settle_extra_frames: int = 3
     set_down_frames: int = 5
     grasp_window_frames: int = 20
     impact_half_frames: int = 10

@@ -170,9 +170,10 @@ def test_a_noisy_item_rests_until_the_hand_grasps_it():
     assert before[5:20, 0].all() and not before[:5, 0].any() and not before[20:, 0].any()
 
 
-def _bounce_fluents(sigma_m: float, seed: int = 0):
-    """A ball (0.14 m) dropped from 1 m onto the floor, restitution 0.45, seen at 30 frames/s
-    with Gaussian position noise of `sigma_m`."""
+def _bounce_fluents(sigma_m: float, seed: int = 0, restitution: float = 0.45,
+                    stick_mps: float = 0.2):
+    """A ball (0.14 m) dropped from 1 m onto the floor, `restitution` (rebounds slower than
+    `stick_mps` stop dead), seen at 30 frames/s with Gaussian position noise of `sigma_m`."""
     from observe.fluents import Fluents
 
     dt, t_n, r = 1 / 30, 90, 0.07
@@ -182,8 +183,8 @@ def _bounce_fluents(sigma_m: float, seed: int = 0):
         vy -= 9.81 * dt
         y += vy * dt
         if y < r:
-            y, vy = r + (r - y) * 0.45, -vy * 0.45
-            vy = vy if abs(vy) >= 0.2 else 0.0
+            y, vy = r + (r - y) * restitution, -vy * restitution
+            vy = vy if abs(vy) >= stick_mps else 0.0
     p = np.stack([np.full(t_n, 2.0), np.array(ys)], axis=1)
     p += np.random.default_rng(seed).normal(0.0, sigma_m, p.shape)
     z = np.zeros((t_n, 1))
@@ -295,3 +296,18 @@ def test_a_noisy_impact_is_dated_where_the_velocity_jumps():
     assert kink_impacts(raw, dt, 10, 0.45)[first - 1 : first + 2].any()
     raw[first, 0] = np.nan
     assert not kink_impacts(raw, dt, 10, 0.45)[first - 1 : first + 2].any()
+
+
+def test_a_short_noisy_bounce_outlasts_the_label_cleaning():
+    """A dead landing (one small hop, 6 bouncing frames on the noise-free track) seen with
+    2 mm of noise: the settling it needs keeps its bounce at least as long as the shortest
+    label run kept on noisy tracks, so the bounce is not cleaned away, and it ends within 4
+    frames of the noise-free one."""
+    from observe.fluents import finite_runs
+
+    bouncing = [finite_runs(segment_fluents(_bounce_fluents(s, seed, 0.15, 0.5)).labels[:, 0]
+                            == Behaviour.bouncing) for s, seed in [(0.0, 0)] + [(0.002, i)
+                                                                        for i in range(4)]]
+    (clean,), noisy = bouncing[0], bouncing[1:]
+    for runs in noisy:
+        assert len(runs) == 1 and runs[0][0] == clean[0] and 0 <= runs[0][1] - clean[1] <= 4
