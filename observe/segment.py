@@ -9,7 +9,8 @@ kinematics alone, and labels every frame with the same `label_of`:
 - impact: a kink in the trajectory (velocity change beyond free flight) where the object's own
   approach speed along the kink's normal exceeds `IMPACT_SPEED_MPS`; on noisy tracks the
   kink is read off the raw positions by a fit of two parabolas that meet at it
-  (`kink_impacts`), as smoothing would spread it over its window.
+  (`kink_impacts`), as smoothing would spread it over its window, and an item that has lain
+  in a pit for `bin_settled_frames` takes none (piles jostle and are misread there).
 - carried: the hand stays within reach and the hand-to-object offset holds still (looser while
   the hand clips the object), over a run in which the hand travels; the run starts where the
   hand last came to rest before lifting (a grasp needs a still hand). On noisy tracks the
@@ -97,6 +98,7 @@ class SegmentConfig:
     set_down_frames: int = 5
     grasp_window_frames: int = 20
     impact_half_frames: int = 10
+    bin_settled_frames: int = 15
 
     FIELDS: ClassVar[Rules] = {
         "gravity_mps2": Rule(0.0, 50.0, "m/s^2", open_lo=True),
@@ -134,6 +136,8 @@ class SegmentConfig:
                                     "start searched for the hand's still stretch"),
         "impact_half_frames": Rule(2, 100, doc="frames either side of a break that a noisy "
                                    "track's two-parabola impact fit reads"),
+        "bin_settled_frames": Rule(1, 10_000, doc="a noisy item this many frames inside a "
+                                   "bin's pit takes no new impact"),
         "grasp_rest_radius_m": Rule(0.0, 1.0, "m", doc="a noisy item this close to where it "
                                     "is grasped rests until the grasp"),
     }
@@ -296,6 +300,15 @@ def kink_impacts(raw_xy_m: np.ndarray, dt: float, half_frames: int, kink_mps: fl
     peak = ((size == maximum_filter1d(size, w, axis=0)) & (size > kink_mps)
             & (np.nan_to_num(approach) > IMPACT_SPEED_MPS))
     out[half_frames : half_frames + len(peak)] = peak
+    return out
+
+
+def _settled_in_bin(fl: Fluents, p: np.ndarray, frames: int) -> np.ndarray:
+    """(T, K) frames before which the (T, K, 2) positions lay inside a bin's pit for `frames`
+    frames or more: what moves a noisy item there is its neighbours jostling it and a pile's
+    misreadings, not its own impact (the item's approach speed is nil)."""
+    out = np.zeros(p.shape[:2], dtype=bool)
+    out[1:] = _frames_since(_bin_index(fl, p) < 0)[:-1] >= frames
     return out
 
 
@@ -632,7 +645,8 @@ def kinematic_facts(fl: Fluents, config: SegmentConfig | None = None) -> FactArr
     if noise_m > 0:
         noisy = measurement_noise(fl.raw_xy_m) > cfg.noisy_position_m
         own[:, noisy] = kink_impacts(fl.raw_xy_m[:, noisy], dt, cfg.impact_half_frames,
-                                     cfg.kink_mps)
+                                     cfg.kink_mps) & ~_settled_in_bin(fl, p[:, noisy],
+                                                                     cfg.bin_settled_frames)
     carried = _carried(p, fl, cfg, agent, noisy=noise_m > 0, rests=rests)
     near_clipped = binary_dilation(fl.partial, np.ones((5, 1), dtype=bool))
     own &= ~carried & ~near_clipped

@@ -311,3 +311,23 @@ def test_a_short_noisy_bounce_outlasts_the_label_cleaning():
     (clean,), noisy = bouncing[0], bouncing[1:]
     for runs in noisy:
         assert len(runs) == 1 and runs[0][0] == clean[0] and 0 <= runs[0][1] - clean[1] <= 4
+
+
+def test_an_item_lying_in_a_pit_takes_no_impact_from_a_piles_misreadings():
+    """A ball dropped into a bin's pit keeps the impact it lands with, but once it has lain
+    there, a track that jumps between it and a blob 6 cm lower (a pile read as one) makes no
+    impact of it (without the rule it makes one at the first jump back)."""
+    from observe.fluents import BinGeometry
+    from observe.segment import SegmentConfig
+
+    first = np.flatnonzero(kinematic_facts(_bounce_fluents(0.0)).impact[:, 0])[0]
+    for seed in range(3):
+        fl = _bounce_fluents(0.002, seed)
+        raw = fl.raw_xy_m.copy()
+        for a in range(60, 90, 8):
+            raw[a : a + 4, 0, 1] -= 0.06
+        fl = replace(fl, raw_xy_m=raw, y_m=raw[..., 1],
+                     bins=(BinGeometry("green", 1.7, 2.3, 0.5, -0.1),))
+        assert np.flatnonzero(kinematic_facts(fl).impact[:, 0]).tolist() == [first]
+        never = replace(SegmentConfig(), bin_settled_frames=10_000)
+        assert np.flatnonzero(kinematic_facts(fl, never).impact[:, 0]).max() > 55
