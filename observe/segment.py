@@ -7,11 +7,15 @@ kinematics alone, and labels every frame with the same `label_of`:
   and the previous one, and so does a wider (3-frame) one that averages pixel noise away; an
   impact counts as contact, the two frames before it do not (they carry its kink).
 - impact: a kink in the trajectory (velocity change beyond free flight) where the object's own
-  approach speed along the kink's normal exceeds `IMPACT_SPEED_MPS`.
+  approach speed along the kink's normal exceeds `IMPACT_SPEED_MPS`; on noisy tracks the
+  kink is read off the raw positions by a fit of two parabolas that meet at it
+  (`kink_impacts`), as smoothing would spread it over its window, and an item that has lain
+  in a pit for `bin_settled_frames` takes none (piles jostle and are misread there).
 - carried: the hand stays within reach and the hand-to-object offset holds still (looser while
   the hand clips the object), over a run in which the hand travels; the run starts where the
   hand last came to rest before lifting (a grasp needs a still hand). On noisy tracks the
-  lift counts from the hand's lowest point, the item rests until the grasp, and the run ends
+  grasp is the middle of the hand's still stretch between its descent and its lift (the
+  hand settles, closes, pauses and lifts), the item rests until the grasp, and the run ends
   at the release a two-regime fit finds (held by the hand, then in free flight), or, for an
   item set down (still where the hand left it), where it came to rest; it rests from there
   while the hand leaves.
@@ -37,7 +41,7 @@ from dataclasses import dataclass, replace
 from typing import ClassVar
 
 import numpy as np
-from scipy.ndimage import binary_closing, binary_dilation, median_filter
+from scipy.ndimage import binary_closing, binary_dilation, maximum_filter1d, median_filter
 from scipy.optimize import linear_sum_assignment
 from scipy.signal import savgol_filter
 
@@ -90,8 +94,11 @@ class SegmentConfig:
     rest_min_frames: int = 8
     release_look_frames: int = 12
     grasp_rest_radius_m: float = 0.02
-    noisy_settle_extra_frames: int = 2
+    noisy_settle_extra_frames: int = 3
     set_down_frames: int = 5
+    grasp_window_frames: int = 20
+    impact_half_frames: int = 10
+    bin_settled_frames: int = 15
 
     FIELDS: ClassVar[Rules] = {
         "gravity_mps2": Rule(0.0, 50.0, "m/s^2", open_lo=True),
@@ -125,6 +132,12 @@ class SegmentConfig:
                                           "the truth's settling frames to end a bounce"),
         "set_down_frames": Rule(1, 10_000, doc="a noisy item still this many frames past a "
                                 "carry's end was set down where it came to rest"),
+        "grasp_window_frames": Rule(3, 1000, doc="frames either side of a noisy carry's "
+                                    "start searched for the hand's still stretch"),
+        "impact_half_frames": Rule(2, 100, doc="frames either side of a break that a noisy "
+                                   "track's two-parabola impact fit reads"),
+        "bin_settled_frames": Rule(1, 10_000, doc="a noisy item this many frames inside a "
+                                   "bin's pit takes no new impact"),
         "grasp_rest_radius_m": Rule(0.0, 1.0, "m", doc="a noisy item this close to where it "
                                     "is grasped rests until the grasp"),
     }
@@ -261,6 +274,44 @@ def _impacts(p: np.ndarray, fl: Fluents, cfg: SegmentConfig) -> np.ndarray:
     return impact
 
 
+def kink_impacts(raw_xy_m: np.ndarray, dt: float, half_frames: int, kink_mps: float
+                 ) -> np.ndarray:
+    """(T, K) impacts on noisy tracks, from the measured (T, K, 2) positions: at each frame,
+    the least-squares fit over `half_frames` either side of two parabolas that meet there
+    (the position is continuous, the velocity may jump) gives the velocities arriving and
+    leaving; an impact is where the jump is largest within the window, beyond `kink_mps`,
+    and the arriving velocity runs into it faster than `IMPACT_SPEED_MPS`. Smoothing first
+    would spread the kink over its window: the fit dates it from the raw samples. Windows
+    with a NaN sample find nothing."""
+    t_n, k_n = raw_xy_m.shape[:2]
+    out = np.zeros((t_n, k_n), dtype=bool)
+    w = 2 * half_frames + 1
+    if t_n < w + 1:
+        return out
+    s = np.arange(-half_frames, half_frames + 1, dtype=np.float64)
+    before, after = np.minimum(s, 0.0), np.maximum(s, 0.0)
+    rows = np.linalg.pinv(np.stack([np.ones_like(s), before, before**2, after, after**2], 1))
+    win = np.lib.stride_tricks.sliding_window_view(raw_xy_m, w, axis=0)  # (T-w+1, K, 2, w)
+    v_in, v_out = win @ rows[1] / dt, win @ rows[3] / dt  # (T-w+1, K, 2)
+    jump = v_out - v_in
+    size = np.linalg.norm(jump, axis=-1)
+    approach = -(v_in * jump).sum(axis=-1) / np.maximum(size, 1e-12)
+    size = np.nan_to_num(size)
+    peak = ((size == maximum_filter1d(size, w, axis=0)) & (size > kink_mps)
+            & (np.nan_to_num(approach) > IMPACT_SPEED_MPS))
+    out[half_frames : half_frames + len(peak)] = peak
+    return out
+
+
+def _settled_in_bin(fl: Fluents, p: np.ndarray, frames: int) -> np.ndarray:
+    """(T, K) frames before which the (T, K, 2) positions lay inside a bin's pit for `frames`
+    frames or more: what moves a noisy item there is its neighbours jostling it and a pile's
+    misreadings, not its own impact (the item's approach speed is nil)."""
+    out = np.zeros(p.shape[:2], dtype=bool)
+    out[1:] = _frames_since(_bin_index(fl, p) < 0)[:-1] >= frames
+    return out
+
+
 def _frames_since(flags: np.ndarray) -> np.ndarray:
     """(T, K) frames since each track's last True flag at or before t (large if none)."""
     t = np.arange(len(flags))[:, None]
@@ -323,6 +374,40 @@ def release_onset(xy_m: np.ndarray, hand_xy_m: np.ndarray, end: int, gravity_mps
     return best
 
 
+def hold_fit(y: np.ndarray, min_samples: int = 6) -> tuple[int, int] | None:
+    """Breakpoints (b1, b2), b1 <= b2, of the continuous piecewise-linear least-squares fit
+    to a (T,) series (NaN samples left out) that moves at one rate up to b1, holds still over
+    [b1, b2] and moves at another rate from b2; None when fewer than `min_samples` samples
+    are finite. All breakpoint pairs are tried at once through their normal equations."""
+    n = len(y)
+    ok = np.isfinite(y)
+    if ok.sum() < min_samples or n < 5:
+        return None
+    t = np.arange(n, dtype=np.float64)
+    b1, b2 = np.triu_indices(n - 4)
+    b1, b2 = b1 + 2, b2 + 2
+    a = np.stack([np.ones((len(b1), n)), np.minimum(t - b1[:, None], 0.0),
+                  np.maximum(t - b2[:, None], 0.0)], axis=2) * ok[None, :, None]
+    yy = np.where(ok, y, 0.0)
+    coef = np.einsum("pij,pj->pi", np.linalg.pinv(np.einsum("pni,pnj->pij", a, a)),
+                     np.einsum("pni,n->pi", a, yy))
+    err = (((np.einsum("pni,pi->pn", a, coef) - yy) * ok) ** 2).sum(axis=1)
+    best = int(np.argmin(err))
+    return int(b1[best]), int(b2[best])
+
+
+def grasp_frame(hand_y_m: np.ndarray, start: int, window_frames: int) -> int:
+    """The grasp of a noisy carry whose offset test begins near `start`: the middle of the
+    hand's still stretch between its descent and its lift (`hold_fit` of the hand's measured
+    (T,) height, NaN where unseen, over `window_frames` either side of `start`). The hand
+    comes to rest over the item, closes and lifts; the closing itself is not seen, and noise
+    blurs where the still stretch begins and ends much less than it blurs single steps.
+    `start` when the hand is seen too little to fit."""
+    lo = max(start - window_frames, 0)
+    fit = hold_fit(hand_y_m[lo : start + window_frames])
+    return start if fit is None else lo + (fit[0] + fit[1]) // 2
+
+
 def set_down(start: int, end: int, rests: list[tuple[int, int]], xy_m: np.ndarray,
              after_frames: int, radius_m: float) -> int:
     """The end of a carry [start, end) on a noisy track where the item was set down: the
@@ -383,6 +468,9 @@ def _carried(p: np.ndarray, fl: Fluents, cfg: SegmentConfig, hand: np.ndarray,
             travel = np.linalg.norm(hand[a:b] - hand[a], axis=-1).max()
             if travel > cfg.carry_travel_m:
                 start = a + _grasp_offset(hand[a:b], hand_step[a:b], cfg, noisy)
+                if noisy:
+                    start = min(grasp_frame(fl.agent_xy_m[:, 1], start, cfg.grasp_window_frames),
+                                b - 1)
                 if noisy and b < t_n:
                     b = max(start + 1, release_onset(fl.raw_xy_m[:, k], hand, b,
                                                      cfg.gravity_mps2, fl.frame_period_s,
@@ -554,6 +642,11 @@ def kinematic_facts(fl: Fluents, config: SegmentConfig | None = None) -> FactArr
     wide[:h], wide[-h:] = wide[h], wide[-h - 1]
     contact &= np.linalg.norm(wide - g, axis=-1) / (dt * dt) > cfg.free_tol_mps2
     own = _impacts(p, fl, cfg)
+    if noise_m > 0:
+        noisy = measurement_noise(fl.raw_xy_m) > cfg.noisy_position_m
+        own[:, noisy] = kink_impacts(fl.raw_xy_m[:, noisy], dt, cfg.impact_half_frames,
+                                     cfg.kink_mps) & ~_settled_in_bin(fl, p[:, noisy],
+                                                                     cfg.bin_settled_frames)
     carried = _carried(p, fl, cfg, agent, noisy=noise_m > 0, rests=rests)
     near_clipped = binary_dilation(fl.partial, np.ones((5, 1), dtype=bool))
     own &= ~carried & ~near_clipped

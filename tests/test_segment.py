@@ -1,6 +1,7 @@
 """Behaviour segmentation from kinematics against the truth's labels on real demonstrations."""
 
 import importlib.util
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -169,9 +170,10 @@ def test_a_noisy_item_rests_until_the_hand_grasps_it():
     assert before[5:20, 0].all() and not before[:5, 0].any() and not before[20:, 0].any()
 
 
-def _bounce_fluents(sigma_m: float, seed: int = 0):
-    """A ball (0.14 m) dropped from 1 m onto the floor, restitution 0.45, seen at 30 frames/s
-    with Gaussian position noise of `sigma_m`."""
+def _bounce_fluents(sigma_m: float, seed: int = 0, restitution: float = 0.45,
+                    stick_mps: float = 0.2):
+    """A ball (0.14 m) dropped from 1 m onto the floor, `restitution` (rebounds slower than
+    `stick_mps` stop dead), seen at 30 frames/s with Gaussian position noise of `sigma_m`."""
     from observe.fluents import Fluents
 
     dt, t_n, r = 1 / 30, 90, 0.07
@@ -181,8 +183,8 @@ def _bounce_fluents(sigma_m: float, seed: int = 0):
         vy -= 9.81 * dt
         y += vy * dt
         if y < r:
-            y, vy = r + (r - y) * 0.45, -vy * 0.45
-            vy = vy if abs(vy) >= 0.2 else 0.0
+            y, vy = r + (r - y) * restitution, -vy * restitution
+            vy = vy if abs(vy) >= stick_mps else 0.0
     p = np.stack([np.full(t_n, 2.0), np.array(ys)], axis=1)
     p += np.random.default_rng(seed).normal(0.0, sigma_m, p.shape)
     z = np.zeros((t_n, 1))
@@ -251,3 +253,81 @@ def test_a_noisy_item_set_down_is_let_go_where_it_came_to_rest():
     assert set_down(5, 30, [(20, 30)], xy, 5, 0.02) == 30
     assert set_down(5, 30, [(20, 60)], np.zeros((60, 2)), 5, 0.02) == 20
     assert set_down(5, 30, [], xy, 5, 0.02) == 30
+
+
+def test_a_noisy_grasp_is_dated_mid_way_between_the_hands_arrival_and_its_lift():
+    """The hand settles over the item (frame 10), closes, pauses and lifts it (frame 20); seen
+    with 1.5 cm of noise, as the hard pictures' hand is, its frame-to-frame steps never look
+    still, but its descend / hold / rise fit does: the carry starts mid-way (15-16; the lift
+    eases in)."""
+    from observe.fluents import finite_runs
+    from observe.segment import hold_fit
+
+    for seed in range(4):
+        fl = _set_down_fluents(seed)
+        hand = fl.agent_xy_m + np.random.default_rng(10 + seed).normal(0.0, 0.015, (140, 2))
+        runs = finite_runs(kinematic_facts(replace(fl, agent_xy_m=hand)).carried[:, 0])
+        assert len(runs) == 1 and runs[0][0] in (15, 16)
+    y = np.concatenate([np.linspace(1.0, 0.5, 11), np.full(9, 0.5), np.linspace(0.5, 0.9, 10)])
+    assert hold_fit(y) == (10, 20)
+    y[::3] = np.nan
+    assert hold_fit(y) == (10, 20)
+    assert hold_fit(np.full(30, np.nan)) is None
+
+
+def test_a_noisy_impact_is_dated_where_the_velocity_jumps():
+    """A ball dropped onto the floor seen with 3-5 mm of noise: the two-parabola fit on the
+    raw positions finds the first impact on the frame the noise-free track's kink shows it
+    (smoothing first spreads the kink and dates it several frames early, or loses it)."""
+    from observe.segment import kink_impacts
+
+    first = np.flatnonzero(kinematic_facts(_bounce_fluents(0.0)).impact[:, 0])[0]
+    for sigma_m in (0.003, 0.005):
+        for seed in range(4):
+            found = np.flatnonzero(kinematic_facts(_bounce_fluents(sigma_m, seed)).impact[:, 0])
+            assert len(found) and abs(found[0] - first) <= 1
+    # straight free flight has no kink; a gap in the window hides one
+    dt = 1 / 30
+    t = np.arange(60)[:, None] * dt
+    flight = np.concatenate([1.0 * t, 2.0 + 3.0 * t - 4.905 * t * t], axis=1)[:, None, :]
+    assert not kink_impacts(flight, dt, 10, 0.45).any()
+    fl = _bounce_fluents(0.003)
+    raw = fl.raw_xy_m.copy()
+    assert kink_impacts(raw, dt, 10, 0.45)[first - 1 : first + 2].any()
+    raw[first, 0] = np.nan
+    assert not kink_impacts(raw, dt, 10, 0.45)[first - 1 : first + 2].any()
+
+
+def test_a_short_noisy_bounce_outlasts_the_label_cleaning():
+    """A dead landing (one small hop, 6 bouncing frames on the noise-free track) seen with
+    2 mm of noise: the settling it needs keeps its bounce at least as long as the shortest
+    label run kept on noisy tracks, so the bounce is not cleaned away, and it ends within 4
+    frames of the noise-free one."""
+    from observe.fluents import finite_runs
+
+    bouncing = [finite_runs(segment_fluents(_bounce_fluents(s, seed, 0.15, 0.5)).labels[:, 0]
+                            == Behaviour.bouncing) for s, seed in [(0.0, 0)] + [(0.002, i)
+                                                                        for i in range(4)]]
+    (clean,), noisy = bouncing[0], bouncing[1:]
+    for runs in noisy:
+        assert len(runs) == 1 and runs[0][0] == clean[0] and 0 <= runs[0][1] - clean[1] <= 4
+
+
+def test_an_item_lying_in_a_pit_takes_no_impact_from_a_piles_misreadings():
+    """A ball dropped into a bin's pit keeps the impact it lands with, but once it has lain
+    there, a track that jumps between it and a blob 6 cm lower (a pile read as one) makes no
+    impact of it (without the rule it makes one at the first jump back)."""
+    from observe.fluents import BinGeometry
+    from observe.segment import SegmentConfig
+
+    first = np.flatnonzero(kinematic_facts(_bounce_fluents(0.0)).impact[:, 0])[0]
+    for seed in range(3):
+        fl = _bounce_fluents(0.002, seed)
+        raw = fl.raw_xy_m.copy()
+        for a in range(60, 90, 8):
+            raw[a : a + 4, 0, 1] -= 0.06
+        fl = replace(fl, raw_xy_m=raw, y_m=raw[..., 1],
+                     bins=(BinGeometry("green", 1.7, 2.3, 0.5, -0.1),))
+        assert np.flatnonzero(kinematic_facts(fl).impact[:, 0]).tolist() == [first]
+        never = replace(SegmentConfig(), bin_settled_frames=10_000)
+        assert np.flatnonzero(kinematic_facts(fl, never).impact[:, 0]).max() > 55
