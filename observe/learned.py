@@ -61,7 +61,6 @@ BATCH_FRAMES = 16  # fastest per frame on this CPU; fewer calls into torch per f
 # the detector instead (`detect_learned`).
 INFERENCE_THREADS = 1
 HUE_BLUR_PX = 5  # box filter before reading an object pixel's hue: noise averages out
-MIXED_REGION_FRAC = 0.3
 # The colour each class is painted with in the canonical rendering; object pixels take the
 # palette colour of their hue, bins are background here (`bins_from_classes` paints them).
 PAINT = np.array([SKY_RGB, SKY_RGB, MARKER_RGB, HAND_RGB, HAND_EDGE_RGB, (55, 55, 60),
@@ -460,23 +459,54 @@ def _upscaled(half: np.ndarray, h: int, w: int, smooth: bool) -> np.ndarray:
 
 def _region_colours(obj: np.ndarray, hue: np.ndarray) -> np.ndarray:
     """The codes of the object pixels (`obj`'s true pixels in row-major order, whose OpenCV
-    hues are `hue`): each connected object region in its majority palette colour, unless a
-    second colour holds more than `MIXED_REGION_FRAC` of it (two touching objects): then
-    each pixel in the one of those two that its hue has (the first where it has neither).
-    Noise pushes an outline's hue into the neighbouring colour, which would cut a fringe off
-    as an object of its own."""
+    hues are `hue`): each connected object region in its majority palette colour, unless it
+    holds items of several colours (`_colour_parts`). Noise and blur push an outline's hue
+    into a neighbouring colour, which must not cut a fringe off as an object of its own."""
     n, labels = cv2.connectedComponents(obj.view(np.uint8), connectivity=8)
     region, colour = labels[obj], HUE_CLASS[hue]
     hist = np.bincount(region * len(COLOURS) + colour,
                        minlength=n * len(COLOURS)).reshape(n, len(COLOURS))
-    ranked = np.argsort(hist, axis=1)
-    top, second = ranked[:, -1], ranked[:, -2]
-    mixed = hist[np.arange(n), second] > MIXED_REGION_FRAC * hist.sum(axis=1)
     first = len(CLASSES)
-    if not mixed.any():
-        return (first + top).astype(np.uint8)[region]
-    keep = mixed[region] & (colour == second[region])
-    return (first + np.where(keep, second[region], top[region])).astype(np.uint8)
+    out = (first + np.argmax(hist, axis=1)).astype(np.uint8)[region]
+    several = np.flatnonzero((hist >= MIN_COLOUR_PART_PX).sum(axis=1) >= 2)
+    if not len(several):
+        return out
+    image = np.zeros(obj.shape, np.uint8)
+    image[obj] = colour
+    codes = np.zeros(obj.shape, np.uint8)
+    codes[obj] = out
+    for r in several:
+        inside = labels == r
+        x, y, w, h = cv2.boundingRect(inside.view(np.uint8))
+        box = (slice(y, y + h), slice(x, x + w))
+        parts = _colour_parts(inside[box], image[box],
+                              np.flatnonzero(hist[r] >= MIN_COLOUR_PART_PX))
+        if parts is not None:
+            codes[box][inside[box]] = first + parts
+    return codes[obj]
+
+
+MIN_COLOUR_PART_PX = 40  # an item's pixels of one colour in a region: under half the smallest's
+COLOUR_CORE_KERNEL = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+
+
+def _colour_parts(inside: np.ndarray, colour: np.ndarray, candidates: np.ndarray
+                  ) -> np.ndarray | None:
+    """The palette colour of each of a region's pixels (`inside`, row-major), when the region
+    holds items of two or more colours: each candidate colour's pixels opened with a 5 px disc
+    keep its items' cores (an outline's fringe of another hue is narrower and vanishes), and
+    every pixel takes the colour of the nearest core; None when fewer than two cores remain."""
+    cores = []
+    for c in candidates:
+        core = cv2.morphologyEx(((colour == c) & inside).view(np.uint8), cv2.MORPH_OPEN,
+                                COLOUR_CORE_KERNEL)
+        if cv2.countNonZero(core) >= MIN_COLOUR_PART_PX:
+            cores.append((c, core))
+    if len(cores) < 2:
+        return None
+    dist = np.stack([cv2.distanceTransform(1 - core, cv2.DIST_L2, 3) for _, core in cores])
+    nearest = np.argmin(dist, axis=0)[inside]
+    return np.array([c for c, _ in cores], np.uint8)[nearest]
 
 
 def _one_agent(classes: np.ndarray) -> np.ndarray:

@@ -229,3 +229,38 @@ def test_a_static_cross_is_a_decoy_and_a_static_ball_with_its_marker_is_not():
     assert still_decoys(tracks, frames) == [False, False, True, True, True]
     moving = replace(tracks, xy_px=tracks.xy_px + np.arange(60)[:, None, None])
     assert not any(still_decoys(moving, frames))
+
+
+def _read_as_objects(img: np.ndarray):
+    """A reading that calls every non-sky pixel of `img` an object (margin +1, else -1) at
+    half resolution, as the network would: the canonical codes then show only how object
+    pixels are coloured."""
+    from observe.learned import Classified
+
+    half = img[::2, ::2]
+    obj = (half != 235).any(axis=2)
+    margin = np.where(obj, 1.0, -1.0).astype(np.float32)[None]
+    return Classified(np.where(obj, OBJECT, 0).astype(np.uint8)[None], margin,
+                      np.full_like(margin, -1.0))
+
+
+def test_touching_items_of_two_colours_keep_their_colours_when_one_is_small():
+    """A small yellow ball resting on a green block in a bin (a quarter of their joined
+    region) is painted yellow, not swallowed by the block's majority colour; the block stays
+    green. And a lone item's outline of another hue (what blur leaves on a tinted bin) is not
+    cut off as an item of that colour."""
+    import cv2
+
+    from world.spec import COLOURS, PALETTE_RGB
+
+    code = {c: len(CLASSES) + k for k, c in enumerate(COLOURS)}
+    img = np.full((60, 80, 3), 235, np.uint8)
+    cv2.rectangle(img, (20, 30), (39, 49), PALETTE_RGB["green"], -1)  # 20 x 20 block
+    cv2.circle(img, (30, 23), 6, PALETTE_RGB["yellow"], -1)  # 13 px ball on top of it
+    cv2.rectangle(img, (55, 30), (72, 47), PALETTE_RGB["blue"], -1)  # a lone block ...
+    cv2.rectangle(img, (54, 29), (73, 48), PALETTE_RGB["cyan"], 1)  # ... with a fringe
+    codes = canonical_codes(_read_as_objects(img), 0, img)
+    assert codes[23, 30] == code["yellow"] and codes[19, 30] == code["yellow"]
+    assert codes[40, 30] == code["green"] and codes[32, 22] == code["green"]
+    lone = codes[28:50, 53:75]
+    assert (lone[lone >= len(CLASSES)] == code["blue"]).all()
