@@ -301,7 +301,7 @@ class Tracker:
     def _associate(self, objs: tuple[Detection, ...], agent: tuple[float, float] | None
                    ) -> dict[int, Detection]:
         """Hungarian assignment within the gates, then re-identification, then new tracks
-    (never from a fragment of a detection a track already took)."""
+    (never from a fragment of a detection a track already took, re-identified ones included)."""
         objs = self._resplit(objs, agent)
         tracks = self.tracks
         matched: dict[int, Detection] = {}
@@ -338,6 +338,7 @@ class Tracker:
                 tracks.append(_Track(d.colour, d.shape, d.xy_px[0], d.xy_px[1], self.frame))
                 i = len(tracks) - 1
             matched[i] = d
+            claimed.append((i, d))
         return matched
 
     def update(self, dets: FrameDetections) -> None:

@@ -325,3 +325,21 @@ def test_an_item_hidden_in_the_hand_is_reported_moving_with_it(episode):
     assert np.isfinite(tracks.xy_px[hidden, 0, 0]).all() and tracks.partial[hidden, 0].all()
     expected = np.array([[100.0 + 3.0 * t, 100.0] for t in range(10, 30)])
     assert np.abs(tracks.xy_px[hidden, 0] - expected).max() < 4.0
+
+
+def test_an_item_found_again_in_two_pieces_keeps_one_track(episode):
+    """An item lost for a few frames comes back far from where its track expected it, broken
+    in two by noise: the larger piece re-identifies the lost track and the smaller, within
+    the item's size of it, is a fragment of that item, not a new object (which would then
+    wander with the item's noisy pieces)."""
+    from observe.records import FrameDetections
+
+    frames = [FrameDetections((_ball((50.0, 100.0)),), None) for _ in range(10)]
+    frames += [FrameDetections((), None) for _ in range(5)]
+    for t in range(30):
+        x = 120.0 + 2.0 * t
+        piece = (_ball((x + 4.0, 103.0), 40.0),) if t % 2 == 0 else ()
+        frames.append(FrameDetections((_ball((x, 100.0), 160.0),) + piece, None))
+    tracks = track(frames, episode.camera, episode.frame_period_s)
+    assert tracks.n_tracks == 1
+    assert np.allclose(tracks.xy_px[15:, 0, 0], 120.0 + 2.0 * np.arange(30))
