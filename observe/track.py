@@ -59,9 +59,13 @@ class TrackConfig:
     """Gates in pixels: `gate_px + gate_size_frac * size + gate_speed_frac * speed`, growing
     by `gate_growth_px` per missed frame (capped at `max_growth_frames`). A detection whose
     shape class differs from the track's costs `shape_penalty_px` more (shape is the least
-    reliable cue: a tilted block in flight can look round for a frame). `coast_frames` and
-    `fragment_size_frac` and `min_seen_frac` are for pictures where items hide and fragments
-    and flickering distractors appear (`LEARNED_TRACKING`)."""
+    reliable cue: a tilted block in flight can look round for a frame). With `max_area_ratio`
+    a detection many times larger than a track's known area is not its object: the track of
+    a speck or a small distractor does not take over an item that passes it or comes to rest
+    beside it (smaller detections stay allowed: items show in part, hidden or half-seen).
+    `max_area_ratio`, `coast_frames`, `fragment_size_frac` and `min_seen_frac` are for
+    pictures where items hide and fragments and flickering distractors appear
+    (`LEARNED_TRACKING`)."""
 
     gate_px: float = 6.0
     gate_size_frac: float = 0.6
@@ -69,6 +73,7 @@ class TrackConfig:
     gate_growth_px: float = 3.0
     max_growth_frames: int = 10
     shape_penalty_px: float = 8.0
+    max_area_ratio: float = 0.0
     coast_frames: int = 0
     fragment_size_frac: float = 0.0
     min_seen_frac: float = 0.0
@@ -80,6 +85,8 @@ class TrackConfig:
         "gate_growth_px": Rule(0.0, 1000.0, "px"),
         "max_growth_frames": Rule(0, 10_000),
         "shape_penalty_px": Rule(0.0, 1000.0, "px"),
+        "max_area_ratio": Rule(0.0, 1000.0, doc="a detection more than this many times a "
+                               "track's known area is not its object (0: any area)"),
         "coast_frames": Rule(0, 10_000, doc="frames an item hidden in the hand is reported "
                              "where the hand takes it (0: left unseen)"),
         "fragment_size_frac": Rule(0.0, 1.0, doc="tracks under this fraction of the largest "
@@ -315,7 +322,7 @@ class Tracker:
                 row = []
                 for d in objs:
                     dist = math.hypot(d.xy_px[0] - px, d.xy_px[1] - py)
-                    if dist >= gate or d.colour != tr.colour:
+                    if dist >= gate or d.colour != tr.colour or not self._area_fits(tr, d):
                         row.append(INVALID)
                     else:
                         row.append(dist + (penalty if not d.partial and d.shape != tr.shape
@@ -330,7 +337,8 @@ class Tracker:
         for j, d in enumerate(objs):
             if j in used or d.partial or _fragment_of(d, claimed, tracks):
                 continue
-            free = [i for i, tr in enumerate(tracks) if i not in matched and tr.colour == d.colour]
+            free = [i for i, tr in enumerate(tracks) if i not in matched
+                    and tr.colour == d.colour and self._area_fits(tr, d)]
             if free:
                 i = min(free, key=lambda i: math.hypot(tracks[i].x - d.xy_px[0],
                                                        tracks[i].y - d.xy_px[1]))
@@ -340,6 +348,11 @@ class Tracker:
             matched[i] = d
             claimed.append((i, d))
         return matched
+
+    def _area_fits(self, tr: _Track, d: Detection) -> bool:
+        """Whether the detection is at most `max_area_ratio` times the track's known area."""
+        ratio = self.cfg.max_area_ratio
+        return ratio <= 0 or tr.area <= 0 or d.area_px <= ratio * tr.area
 
     def update(self, dets: FrameDetections) -> None:
         agent = None if dets.agent is None else dets.agent.xy_px
@@ -436,7 +449,8 @@ class Tracker:
 
 
 # The learned segmenter's pictures: items vanish in the hand and specks become tracks.
-LEARNED_TRACKING = TrackConfig(coast_frames=90, fragment_size_frac=0.45, min_seen_frac=0.5)
+LEARNED_TRACKING = TrackConfig(max_area_ratio=4.0, coast_frames=90, fragment_size_frac=0.45,
+                               min_seen_frac=0.5)
 
 
 def _fragment_of(d: Detection, claimed: list[tuple[int, Detection]], tracks: list[_Track]

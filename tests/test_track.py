@@ -343,3 +343,20 @@ def test_an_item_found_again_in_two_pieces_keeps_one_track(episode):
     tracks = track(frames, episode.camera, episode.frame_period_s)
     assert tracks.n_tracks == 1
     assert np.allclose(tracks.xy_px[15:, 0, 0], 120.0 + 2.0 * np.arange(30))
+
+
+def test_a_specks_track_does_not_take_over_an_item_that_comes_to_rest_on_it(episode):
+    """On learned pictures a track of a speck (or of a small distractor) is not handed an
+    item many times its area: the item, lost for a few frames and then resting where the
+    speck was (covering it), goes back to its own track instead of continuing as the speck's
+    track, which is later dropped as too small. Classic tracking hands it to the speck."""
+    from observe.records import FrameDetections
+
+    speck = _ball((200.0, 100.0), 10.0)
+    frames = [FrameDetections((_ball((100.0 + 4.0 * t, 100.0)), speck), None) for t in range(20)]
+    frames += [FrameDetections((speck,), None) for _ in range(5)]
+    frames += [FrameDetections((_ball((201.0, 100.0)),), None) for _ in range(35)]
+    tracks = track(frames, episode.camera, episode.frame_period_s, config=LEARNED_TRACKING)
+    assert tracks.n_tracks == 1
+    assert tracks.visible[25:, 0].all() and np.allclose(tracks.xy_px[25:, 0], (201.0, 100.0))
+    assert not track(frames, episode.camera, episode.frame_period_s).visible[25:, 0].any()
