@@ -5,7 +5,8 @@ tracks, gated by colour, shape and distance to a constant-velocity prediction. T
 fixed set of objects, so a track never dies: one hidden under the hand is predicted to move
 with the hand (the only occluder) and, with `coast_frames`, is reported there as clipped; a
 detection nobody claims is first given to an unclaimed track of its colour and shape
-(re-identification) before it may start a new track.
+(re-identification) before it may start a new track; with `fragment_size_frac`, never when it
+was cut from a blob whose other parts item-sized tracks took (a pile of tracked items).
 
 At the end, tracks that never moved and were seen only now and then are dropped: static
 shapes that flicker in and out of detection (distractors), not objects; with
@@ -342,12 +343,24 @@ class Tracker:
             if free:
                 i = min(free, key=lambda i: math.hypot(tracks[i].x - d.xy_px[0],
                                                        tracks[i].y - d.xy_px[1]))
+            elif self._in_a_tracked_pile(d, claimed):
+                continue
             else:
                 tracks.append(_Track(d.colour, d.shape, d.xy_px[0], d.xy_px[1], self.frame))
                 i = len(tracks) - 1
             matched[i] = d
             claimed.append((i, d))
         return matched
+
+    def _in_a_tracked_pile(self, d: Detection, claimed: list[tuple[int, Detection]]) -> bool:
+        """With `fragment_size_frac`, whether a detection was cut from a blob that item-sized
+        tracks (not under `fragment_size_frac` of the largest) already took other parts of: a
+        piece of a pile of tracked items that the cut got wrong, not a new object (items do
+        not appear in the middle of a pile)."""
+        if self.cfg.fragment_size_frac <= 0 or d.blob is None:
+            return False
+        least = self.cfg.fragment_size_frac * max((tr.size for tr in self.tracks), default=0.0)
+        return any(m.blob is d.blob and self.tracks[i].size >= least > 0 for i, m in claimed)
 
     def _area_fits(self, tr: _Track, d: Detection) -> bool:
         """Whether the detection is at most `max_area_ratio` times the track's known area."""

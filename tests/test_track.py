@@ -360,3 +360,26 @@ def test_a_specks_track_does_not_take_over_an_item_that_comes_to_rest_on_it(epis
     assert tracks.n_tracks == 1
     assert tracks.visible[25:, 0].all() and np.allclose(tracks.xy_px[25:, 0], (201.0, 100.0))
     assert not track(frames, episode.camera, episode.frame_period_s).visible[25:, 0].any()
+
+
+def test_a_wrong_cut_of_a_tracked_pile_starts_no_new_track(episode):
+    """On learned pictures two tracked items that come to touch form one blob, which the
+    detector may cut into three; the middle piece is part of the tracked pile, not a new
+    object, so no third track starts there (which would then take the whole pile once it
+    is seen as one detection). Classic tracking starts one."""
+    from dataclasses import replace
+
+    from observe.records import Blob, FrameDetections
+
+    frames = [FrameDetections((_ball((100.0, 100.0)), _ball((124.0, 100.0))), None)
+              for _ in range(30)]
+    for _ in range(15):
+        blob = Blob("green", np.zeros((1, 1), np.uint8), np.zeros((1, 1), np.uint8), 0, 0,
+                    np.zeros((1, 1, 2), np.int32), 600.0)
+        frames.append(FrameDetections(tuple(replace(_ball((x, 100.0), 150.0), blob=blob)
+                                            for x in (100.0, 112.0, 124.0)), None))
+    frames += [FrameDetections((_ball((112.0, 100.0), 600.0),), None) for _ in range(15)]
+    assert track(frames, episode.camera, episode.frame_period_s).n_tracks == 3
+    tracks = track(frames, episode.camera, episode.frame_period_s, config=LEARNED_TRACKING)
+    assert tracks.n_tracks == 2
+    assert tracks.visible[:45].all()
