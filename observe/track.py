@@ -5,7 +5,8 @@ tracks, gated by colour, shape and distance to a constant-velocity prediction. T
 fixed set of objects, so a track never dies: one hidden under the hand is predicted to move
 with the hand (the only occluder) and, with `coast_frames`, is reported there as clipped; a
 detection nobody claims is first given to an unclaimed track of its colour and shape
-(re-identification) before it may start a new track.
+(re-identification) before it may start a new track; with `fragment_size_frac`, never when it
+was cut from a blob whose other parts item-sized tracks took (a pile of tracked items).
 
 At the end, tracks that never moved and were seen only now and then are dropped: static
 shapes that flicker in and out of detection (distractors), not objects; with
@@ -59,9 +60,13 @@ class TrackConfig:
     """Gates in pixels: `gate_px + gate_size_frac * size + gate_speed_frac * speed`, growing
     by `gate_growth_px` per missed frame (capped at `max_growth_frames`). A detection whose
     shape class differs from the track's costs `shape_penalty_px` more (shape is the least
-    reliable cue: a tilted block in flight can look round for a frame). `coast_frames` and
-    `fragment_size_frac` and `min_seen_frac` are for pictures where items hide and fragments
-    and flickering distractors appear (`LEARNED_TRACKING`)."""
+    reliable cue: a tilted block in flight can look round for a frame). With `max_area_ratio`
+    a detection many times larger than a track's known area is not its object: the track of
+    a speck or a small distractor does not take over an item that passes it or comes to rest
+    beside it (smaller detections stay allowed: items show in part, hidden or half-seen).
+    `max_area_ratio`, `coast_frames`, `fragment_size_frac` and `min_seen_frac` are for
+    pictures where items hide and fragments and flickering distractors appear
+    (`LEARNED_TRACKING`)."""
 
     gate_px: float = 6.0
     gate_size_frac: float = 0.6
@@ -69,6 +74,7 @@ class TrackConfig:
     gate_growth_px: float = 3.0
     max_growth_frames: int = 10
     shape_penalty_px: float = 8.0
+    max_area_ratio: float = 0.0
     coast_frames: int = 0
     fragment_size_frac: float = 0.0
     min_seen_frac: float = 0.0
@@ -80,6 +86,8 @@ class TrackConfig:
         "gate_growth_px": Rule(0.0, 1000.0, "px"),
         "max_growth_frames": Rule(0, 10_000),
         "shape_penalty_px": Rule(0.0, 1000.0, "px"),
+        "max_area_ratio": Rule(0.0, 1000.0, doc="a detection more than this many times a "
+                               "track's known area is not its object (0: any area)"),
         "coast_frames": Rule(0, 10_000, doc="frames an item hidden in the hand is reported "
                              "where the hand takes it (0: left unseen)"),
         "fragment_size_frac": Rule(0.0, 1.0, doc="tracks under this fraction of the largest "
@@ -301,7 +309,7 @@ class Tracker:
     def _associate(self, objs: tuple[Detection, ...], agent: tuple[float, float] | None
                    ) -> dict[int, Detection]:
         """Hungarian assignment within the gates, then re-identification, then new tracks
-    (never from a fragment of a detection a track already took)."""
+    (never from a fragment of a detection a track already took, re-identified ones included)."""
         objs = self._resplit(objs, agent)
         tracks = self.tracks
         matched: dict[int, Detection] = {}
@@ -315,7 +323,7 @@ class Tracker:
                 row = []
                 for d in objs:
                     dist = math.hypot(d.xy_px[0] - px, d.xy_px[1] - py)
-                    if dist >= gate or d.colour != tr.colour:
+                    if dist >= gate or d.colour != tr.colour or not self._area_fits(tr, d):
                         row.append(INVALID)
                     else:
                         row.append(dist + (penalty if not d.partial and d.shape != tr.shape
@@ -330,15 +338,34 @@ class Tracker:
         for j, d in enumerate(objs):
             if j in used or d.partial or _fragment_of(d, claimed, tracks):
                 continue
-            free = [i for i, tr in enumerate(tracks) if i not in matched and tr.colour == d.colour]
+            free = [i for i, tr in enumerate(tracks) if i not in matched
+                    and tr.colour == d.colour and self._area_fits(tr, d)]
             if free:
                 i = min(free, key=lambda i: math.hypot(tracks[i].x - d.xy_px[0],
                                                        tracks[i].y - d.xy_px[1]))
+            elif self._in_a_tracked_pile(d, claimed):
+                continue
             else:
                 tracks.append(_Track(d.colour, d.shape, d.xy_px[0], d.xy_px[1], self.frame))
                 i = len(tracks) - 1
             matched[i] = d
+            claimed.append((i, d))
         return matched
+
+    def _in_a_tracked_pile(self, d: Detection, claimed: list[tuple[int, Detection]]) -> bool:
+        """With `fragment_size_frac`, whether a detection was cut from a blob that item-sized
+        tracks (not under `fragment_size_frac` of the largest) already took other parts of: a
+        piece of a pile of tracked items that the cut got wrong, not a new object (items do
+        not appear in the middle of a pile)."""
+        if self.cfg.fragment_size_frac <= 0 or d.blob is None:
+            return False
+        least = self.cfg.fragment_size_frac * max((tr.size for tr in self.tracks), default=0.0)
+        return any(m.blob is d.blob and self.tracks[i].size >= least > 0 for i, m in claimed)
+
+    def _area_fits(self, tr: _Track, d: Detection) -> bool:
+        """Whether the detection is at most `max_area_ratio` times the track's known area."""
+        ratio = self.cfg.max_area_ratio
+        return ratio <= 0 or tr.area <= 0 or d.area_px <= ratio * tr.area
 
     def update(self, dets: FrameDetections) -> None:
         agent = None if dets.agent is None else dets.agent.xy_px
@@ -435,7 +462,8 @@ class Tracker:
 
 
 # The learned segmenter's pictures: items vanish in the hand and specks become tracks.
-LEARNED_TRACKING = TrackConfig(coast_frames=90, fragment_size_frac=0.45, min_seen_frac=0.5)
+LEARNED_TRACKING = TrackConfig(max_area_ratio=4.0, coast_frames=90, fragment_size_frac=0.45,
+                               min_seen_frac=0.5)
 
 
 def _fragment_of(d: Detection, claimed: list[tuple[int, Detection]], tracks: list[_Track]

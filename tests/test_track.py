@@ -325,3 +325,61 @@ def test_an_item_hidden_in_the_hand_is_reported_moving_with_it(episode):
     assert np.isfinite(tracks.xy_px[hidden, 0, 0]).all() and tracks.partial[hidden, 0].all()
     expected = np.array([[100.0 + 3.0 * t, 100.0] for t in range(10, 30)])
     assert np.abs(tracks.xy_px[hidden, 0] - expected).max() < 4.0
+
+
+def test_an_item_found_again_in_two_pieces_keeps_one_track(episode):
+    """An item lost for a few frames comes back far from where its track expected it, broken
+    in two by noise: the larger piece re-identifies the lost track and the smaller, within
+    the item's size of it, is a fragment of that item, not a new object (which would then
+    wander with the item's noisy pieces)."""
+    from observe.records import FrameDetections
+
+    frames = [FrameDetections((_ball((50.0, 100.0)),), None) for _ in range(10)]
+    frames += [FrameDetections((), None) for _ in range(5)]
+    for t in range(30):
+        x = 120.0 + 2.0 * t
+        piece = (_ball((x + 4.0, 103.0), 40.0),) if t % 2 == 0 else ()
+        frames.append(FrameDetections((_ball((x, 100.0), 160.0),) + piece, None))
+    tracks = track(frames, episode.camera, episode.frame_period_s)
+    assert tracks.n_tracks == 1
+    assert np.allclose(tracks.xy_px[15:, 0, 0], 120.0 + 2.0 * np.arange(30))
+
+
+def test_a_specks_track_does_not_take_over_an_item_that_comes_to_rest_on_it(episode):
+    """On learned pictures a track of a speck (or of a small distractor) is not handed an
+    item many times its area: the item, lost for a few frames and then resting where the
+    speck was (covering it), goes back to its own track instead of continuing as the speck's
+    track, which is later dropped as too small. Classic tracking hands it to the speck."""
+    from observe.records import FrameDetections
+
+    speck = _ball((200.0, 100.0), 10.0)
+    frames = [FrameDetections((_ball((100.0 + 4.0 * t, 100.0)), speck), None) for t in range(20)]
+    frames += [FrameDetections((speck,), None) for _ in range(5)]
+    frames += [FrameDetections((_ball((201.0, 100.0)),), None) for _ in range(35)]
+    tracks = track(frames, episode.camera, episode.frame_period_s, config=LEARNED_TRACKING)
+    assert tracks.n_tracks == 1
+    assert tracks.visible[25:, 0].all() and np.allclose(tracks.xy_px[25:, 0], (201.0, 100.0))
+    assert not track(frames, episode.camera, episode.frame_period_s).visible[25:, 0].any()
+
+
+def test_a_wrong_cut_of_a_tracked_pile_starts_no_new_track(episode):
+    """On learned pictures two tracked items that come to touch form one blob, which the
+    detector may cut into three; the middle piece is part of the tracked pile, not a new
+    object, so no third track starts there (which would then take the whole pile once it
+    is seen as one detection). Classic tracking starts one."""
+    from dataclasses import replace
+
+    from observe.records import Blob, FrameDetections
+
+    frames = [FrameDetections((_ball((100.0, 100.0)), _ball((124.0, 100.0))), None)
+              for _ in range(30)]
+    for _ in range(15):
+        blob = Blob("green", np.zeros((1, 1), np.uint8), np.zeros((1, 1), np.uint8), 0, 0,
+                    np.zeros((1, 1, 2), np.int32), 600.0)
+        frames.append(FrameDetections(tuple(replace(_ball((x, 100.0), 150.0), blob=blob)
+                                            for x in (100.0, 112.0, 124.0)), None))
+    frames += [FrameDetections((_ball((112.0, 100.0), 600.0),), None) for _ in range(15)]
+    assert track(frames, episode.camera, episode.frame_period_s).n_tracks == 3
+    tracks = track(frames, episode.camera, episode.frame_period_s, config=LEARNED_TRACKING)
+    assert tracks.n_tracks == 2
+    assert tracks.visible[:45].all()
