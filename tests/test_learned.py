@@ -15,6 +15,7 @@ from imitate.cli import main
 from observe.background import HandSearch
 from observe.detect import CodeDetector, IncrementalDetector
 from observe.learned import (
+    AHEAD_BATCHES,
     BIN,
     CLASSES,
     CODE_RGB,
@@ -163,6 +164,31 @@ def test_the_network_thread_changes_no_detection(hard_data, monkeypatch):
         assert bins == bins_from_classes(seen.classes[0], frames[:15], camera)
         assert _same_detections(dets, one)
         assert torch.get_num_threads() == threads
+
+
+def test_the_network_runs_a_bounded_number_of_batches_ahead(monkeypatch):
+    """The network thread classifies at most `AHEAD_BATCHES` batches beyond those the caller
+    has taken, however slow the caller: the readings waiting for it stay bounded."""
+    import time
+
+    import observe.learned
+
+    done: list[int] = []
+
+    def classify_batch(net, stem, frames):
+        done.append(len(done))
+        return len(done)
+
+    monkeypatch.setattr(observe.learned, "_classify_batch", classify_batch)
+    net = load_weights(None, 400, 250)
+    frames = np.zeros((4 * 40, 4, 4, 3), np.uint8)
+    taken = 0
+    for a, seen in observe.learned._classified_batches(net, frames, 4, second_thread=True):
+        assert a == 4 * taken and seen == taken + 1
+        taken += 1
+        time.sleep(0.005)  # a slow caller: the thread would run to the end if unbounded
+        assert len(done) <= taken + AHEAD_BATCHES
+    assert taken == len(done) == 40
 
 
 def test_bad_weights_on_the_command_line(tmp_path: Path, capsys):
