@@ -141,11 +141,8 @@ class HandSearch:
             if dets.agent is not None:
                 last, last_t = dets.agent.xy_px, t
                 continue
-            if last is None:
-                nxt = next((s for s in seen if s > t), None)
-                if nxt is None:
-                    continue
-                ref, gap = agents[nxt].xy_px, nxt - t
+            if last is None:  # before the segmenter's first hand
+                ref, gap = agents[seen[0]].xy_px, seen[0] - t
             else:
                 ref, gap = last, t - last_t
             blob = _nearest(self.look(t), (ref[0] - dx, ref[1] - dy),

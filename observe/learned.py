@@ -458,7 +458,9 @@ def _classified_batches(net: SegmenterNet, frames: np.ndarray, batch: int,
         pending = deque(submit(a) for a in itertools.islice(starts, AHEAD_BATCHES))
         while pending:
             a, future = pending.popleft()
-            pending.extend(submit(b) for b in itertools.islice(starts, 1))
+            following = next(starts, None)
+            if following is not None:
+                pending.append(submit(following))
             yield a, future.result()
     finally:
         pool.shutdown(cancel_futures=True)

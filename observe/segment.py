@@ -643,7 +643,7 @@ def kinematic_facts(fl: Fluents, config: SegmentConfig | None = None) -> FactArr
     contact &= np.linalg.norm(wide - g, axis=-1) / (dt * dt) > cfg.free_tol_mps2
     own = _impacts(p, fl, cfg)
     if noise_m > 0:
-        noisy = measurement_noise(fl.raw_xy_m) > cfg.noisy_position_m
+        noisy = sorted(rests)  # the noisy tracks, as `_denoise_tracks` found them
         own[:, noisy] = kink_impacts(fl.raw_xy_m[:, noisy], dt, cfg.impact_half_frames,
                                      cfg.kink_mps) & ~_settled_in_bin(fl, p[:, noisy],
                                                                      cfg.bin_settled_frames)
