@@ -13,7 +13,7 @@ offset between such blobs and the segmenter's hand where both are found.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import replace
 
 import cv2
@@ -29,8 +29,7 @@ HAND_MAX_SATURATION = 40.0  # ... and no more saturated than this (items are far
 HAND_AREA_PX = (40, 600)  # blob areas a hand can have
 HAND_GATE_PX = 40.0  # the blob must be this close to the hand's last position ...
 HAND_GATE_PER_FRAME_PX = 10.0  # ... plus this per frame since
-CALIBRATION_FRAMES = 24  # hands seen by the segmenter that calibrate the blob offset ...
-CALIBRATION_STEP = 4  # ... every this-many-th of the first frames with an agent
+CALIBRATION_FRAMES = 24
 
 
 def _fit_gain(grey: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
@@ -103,9 +102,10 @@ def _nearest(blobs, xy, gate_px):
 
 
 class HandSearch:
-    """The hand where the segmenter found none, frame by frame as the detections come in
-    (`fill`), so that tracking can follow them while the network works on later frames. The
-    background is made at the first search."""
+    """The hand where the segmenter found none, in two steps so that the frames can be
+    searched as their detections come in (while the network works on later ones): `look(t)`
+    at frames without a hand, in any order, then `fill(detections)`; frames not looked at are
+    searched then. The background is made at the first search."""
 
     def __init__(self, frames: np.ndarray):
         self._frames = frames
@@ -120,63 +120,39 @@ class HandSearch:
             self._blobs[t] = _hand_blobs(self._frames[t], self._bg)
         return self._blobs[t]
 
-    def fill(self, detections: Iterable[FrameDetections]) -> Iterator[FrameDetections]:
-        """The detections in order, each with a hand found where the segmenter found none;
-        unchanged where no frame shows a hand (a pusher scene). The offset between a blob's
-        centre and the segmenter's hand is the median over every `CALIBRATION_STEP`-th of the
-        first `CALIBRATION_STEP * CALIBRATION_FRAMES` frames with an agent, so detections are
-        held back until those have come (or the last has), and frames before the first hand
-        refer to it."""
-        held: list[FrameDetections] = []
-        seen: list[tuple[int, tuple[float, float]]] = []
-        hand = False
-        gaps: _HandGaps | None = None
-        for t, dets in enumerate(detections):
-            if gaps is not None:
-                yield gaps.filled(t, dets)
-                continue
-            held.append(dets)
-            if dets.agent is not None:
-                seen.append((t, dets.agent.xy_px))
-                hand |= dets.agent.colour == "hand"
-            if hand and len(seen) >= CALIBRATION_STEP * CALIBRATION_FRAMES:
-                gaps = _HandGaps(self, seen)
-                yield from (gaps.filled(k, d) for k, d in enumerate(held))
-        if gaps is None:  # the last frame came first
-            gaps = _HandGaps(self, seen) if hand else None
-            yield from (d if gaps is None else gaps.filled(k, d) for k, d in enumerate(held))
-
-
-class _HandGaps:
-    """The hand search's state once calibrated: the blob offset and the last hand."""
-
-    def __init__(self, search: HandSearch, seen: list[tuple[int, tuple[float, float]]]):
+    def fill(self, detections: tuple[FrameDetections, ...]) -> tuple[FrameDetections, ...]:
+        """Detections (T) with a hand found where the segmenter found none; unchanged where no
+        frame shows a hand (a pusher scene) or every frame does."""
+        agents = [d.agent for d in detections]
+        if (not any(a is not None and a.colour == "hand" for a in agents)
+                or all(a is not None for a in agents)):
+            return detections
+        seen = [t for t, a in enumerate(agents) if a is not None]
+        step = max(1, len(seen) // CALIBRATION_FRAMES)
         shifts = []
-        for t, xy in seen[: CALIBRATION_STEP * CALIBRATION_FRAMES : CALIBRATION_STEP]:
-            blob = _nearest(search.look(t), xy, HAND_GATE_PX)
+        for t in seen[::step]:
+            blob = _nearest(self.look(t), agents[t].xy_px, HAND_GATE_PX)
             if blob is not None:
-                shifts.append((xy[0] - blob[0], xy[1] - blob[1]))
-        self.dx, self.dy = (float(v) for v in np.median(shifts, axis=0)) if shifts else (0, 0)
-        self.search = search
-        self.first_t, self.first_xy = seen[0]
-        self.last: tuple[float, float] | None = None
-        self.last_t = -1
+                shifts.append((agents[t].xy_px[0] - blob[0], agents[t].xy_px[1] - blob[1]))
+        dx, dy = np.median(shifts, axis=0) if shifts else (0.0, 0.0)
+        out = list(detections)
+        last, last_t = None, -1
+        for t, dets in enumerate(detections):
+            if dets.agent is not None:
+                last, last_t = dets.agent.xy_px, t
+                continue
+            if last is None:  # before the segmenter's first hand
+                ref, gap = agents[seen[0]].xy_px, seen[0] - t
+            else:
+                ref, gap = last, t - last_t
+            blob = _nearest(self.look(t), (ref[0] - dx, ref[1] - dy),
+                            HAND_GATE_PX + HAND_GATE_PER_FRAME_PX * gap)
+            if blob is None:
+                continue
+            xy = (blob[0] + float(dx), blob[1] + float(dy))
+            out[t] = replace(dets, agent=Detection("hand", "agent", xy, float("nan"),
+                                                   float(np.sqrt(blob[2])), float(blob[2]),
+                                                   blob[3]))
+            last, last_t = xy, t
+        return tuple(out)
 
-    def filled(self, t: int, dets: FrameDetections) -> FrameDetections:
-        """Frame t's detections, with the blob nearest to where the hand was last (or, before
-        the first, where it is first) seen as the hand when the segmenter found none."""
-        if dets.agent is not None:
-            self.last, self.last_t = dets.agent.xy_px, t
-            return dets
-        if self.last is None:
-            ref, gap = self.first_xy, self.first_t - t
-        else:
-            ref, gap = self.last, t - self.last_t
-        blob = _nearest(self.search.look(t), (ref[0] - self.dx, ref[1] - self.dy),
-                        HAND_GATE_PX + HAND_GATE_PER_FRAME_PX * gap)
-        if blob is None:
-            return dets
-        xy = (blob[0] + self.dx, blob[1] + self.dy)
-        self.last, self.last_t = xy, t
-        return replace(dets, agent=Detection("hand", "agent", xy, float("nan"),
-                                             float(np.sqrt(blob[2])), float(blob[2]), blob[3]))

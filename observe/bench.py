@@ -10,8 +10,8 @@ from itertools import islice
 import cv2
 
 from observe.detect import detect_bins
-from observe.pipeline import detect_and_track, stream_detections
-from observe.track import track
+from observe.pipeline import detect_all, drop_learned_strays
+from observe.track import LEARNED_TRACKING, track
 from world.demonstrator import demonstration_script, run_demonstration
 from world.episode import run_episode
 from world.generate import generate_scene
@@ -39,12 +39,11 @@ def perception_fps(quick: bool) -> float:
 
 
 def perception_learned_fps(quick: bool) -> float:
-    """Frames/s of the learned path's detection and tracking as `observe_frames` runs them
-    (network in batches on a second thread, the detector reading the canonical renderings of
-    the batches done, the hand found by background subtraction where the network missed it,
-    each frame tracked as its detections come), over a `hard` demonstration's frames: two
-    cores (`taskset -c 0` gives the one-core figure); best of 3 runs (1 when quick, on its
-    first frames)."""
+    """Frames/s of the learned path as `observe_frames` runs it (network in batches on a
+    second thread, the detector reading the canonical renderings of the batches done, the hand
+    found by background subtraction where the network missed it) plus tracking, over a
+    `hard` demonstration's frames: two cores (`taskset -c 0` gives the one-core figure); best
+    of 3 runs (1 when quick, on its first frames)."""
     import torch
 
     cv2.setNumThreads(1)
@@ -59,8 +58,8 @@ def perception_learned_fps(quick: bool) -> float:
     best = 0.0
     for _ in range(1 if quick else 3):
         start = time.perf_counter()
-        bins, detections = stream_detections(frames, episode.camera, "learned")
-        detect_and_track(bins, detections, episode.camera, episode.frame_period_s, True,
-                         frames)
+        bins, detections = detect_all(frames, episode.camera, "learned")
+        drop_learned_strays(track(detections, episode.camera, episode.frame_period_s, bins,
+                                  LEARNED_TRACKING), frames)
         best = max(best, len(frames) / (time.perf_counter() - start))
     return best

@@ -1,7 +1,6 @@
 """A learned segmenter (torch): camera frames -> per-pixel classes -> a canonical rendering in
 the renderer's own flat colours, which the classic detector then reads as a clean frame (as
-colour codes, `observe.detect.CodeDetector`; the network classifies and paints batches ahead
-on a second thread).
+colour codes, `observe.detect.CodeDetector`, the network batches ahead on a second thread).
 
 The network tells figure from ground (object, ball marker, hand palm and fingers, pusher, bin
 fill, background); an object pixel's colour is the palette hue of the box-filtered frame
@@ -60,7 +59,7 @@ VERSION = 1
 DEFAULT_WEIGHTS = "segmenter.pt"
 MIN_EPISODES = len(TASKS)
 BATCH_FRAMES = 16  # fastest per frame on this CPU; fewer calls into torch per frame
-AHEAD_BATCHES = 8  # how far the network may run ahead of the detector (renderings held: 16 MB)
+AHEAD_BATCHES = 8  # how far the network may run ahead of the detector (readings held: 29 MB)
 # Torch's own threads: the network's 16-channel convolutions are too small to split across
 # threads (a second costs more CPU than it saves); the second core runs the network beside
 # the detector instead (`detect_learned`).
@@ -405,60 +404,38 @@ def usable_cores() -> int:
 def detect_learned(net: SegmenterNet, frames: np.ndarray, camera: CameraModel,
                    batch: int = BATCH_FRAMES
                    ) -> tuple[tuple[BinObservation, ...], tuple[FrameDetections, ...]]:
-    """Bins and per-frame detections of (T, H, W, 3) frames through the segmenter, all at
-    once (`stream_learned`)."""
-    bins, stream = stream_learned(net, frames, camera, batch)
-    with closing(stream):
-        return bins, tuple(stream)
+    """Bins and per-frame detections of (T, H, W, 3) frames through the segmenter, the hand
+    added by background subtraction where the network missed it (`HandSearch`): the network
+    classifies batches of `batch` frames (`_classified_batches`) while this thread reads the
+    canonical renderings of the batches already classified and, once a hand has been seen,
+    searches the frames without one."""
+    out: list[FrameDetections] = []
+    hands = HandSearch(frames)
+    hand_seen = False
+    with closing(_classified_batches(net, frames, batch, usable_cores() >= 2)) as batches:
+        for a, seen in batches:
+            if a == 0:
+                bins = bins_from_classes(seen.classes[0], frames[:15], camera)
+                read = _canonical_reader(seen, frames[0])
+            for k in range(len(seen.classes)):
+                dets = read(seen, k, frames[a + k])
+                out.append(dets)
+                if dets.agent is None:
+                    if hand_seen:
+                        hands.look(a + k)
+                elif dets.agent.colour == "hand":
+                    hand_seen = True
+    return bins, hands.fill(tuple(out))
 
 
-def stream_learned(net: SegmenterNet, frames: np.ndarray, camera: CameraModel,
-                   batch: int = BATCH_FRAMES
-                   ) -> tuple[tuple[BinObservation, ...], Iterator[FrameDetections]]:
-    """Bins (from the first batch) and the per-frame detections of (T, H, W, 3) frames
-    through the segmenter as they come, the hand added by background subtraction where the
-    network missed it (`HandSearch.fill`): the network classifies batches of `batch` frames
-    and makes their canonical renderings up to painting (`_rendered_batches`, on a second
-    thread) while the caller's thread paints and reads the renderings of the batches done,
-    and tracks them."""
-    batches = _rendered_batches(net, frames, batch, usable_cores() >= 2)
-    first = next(batches)
-    bins = bins_from_classes(first[0][0], frames[:15], camera)
-    return bins, HandSearch(frames).fill(_read(first, batches))
-
-
-def _read(first: tuple[np.ndarray, list[_Unpainted]],
-          rest: Iterator[tuple[np.ndarray, list[_Unpainted]]]
-          ) -> Iterator[FrameDetections]:
-    """The detections on each frame's canonical rendering, in order, batch `first` then
-    the `rest` (`_code_reader`)."""
-    with closing(rest):
-        read = None
-        for _, unpainted in itertools.chain([first], rest):
-            for u in unpainted:
-                code = _painted(u)
-                if read is None:
-                    read = _code_reader(code)
-                yield read(code)
-
-
-def _render_batch(net: SegmenterNet, stem: tuple[torch.Tensor, torch.Tensor],
-                  frames: np.ndarray) -> tuple[np.ndarray, list[_Unpainted]]:
-    """One batch's classes (B, h, w) (`_classify_batch`) and its canonical renderings up to
-    painting (`_unpainted`)."""
-    seen = _classify_batch(net, stem, frames)
-    return seen.classes, [_unpainted(seen, k, f) for k, f in enumerate(frames)]
-
-
-def _rendered_batches(net: SegmenterNet, frames: np.ndarray, batch: int,
-                      second_thread: bool
-                      ) -> Iterator[tuple[np.ndarray, list[_Unpainted]]]:
-    """(classes, unpainted renderings) of each batch of `batch` frames, in order
-    (`_render_batch`). With `second_thread` the network runs up to `AHEAD_BATCHES` batches
-    ahead on a thread of its own, so it and the caller's work share two cores (torch and
-    OpenCV release the GIL); else in turn with the caller. Torch runs on one thread either way
-    (`INFERENCE_THREADS`; the caller's setting is restored). The batches are the same either
-    way, and so are the outputs."""
+def _classified_batches(net: SegmenterNet, frames: np.ndarray, batch: int,
+                        second_thread: bool) -> Iterator[tuple[int, Classified]]:
+    """(first frame, reading) of each batch of `batch` frames, in order. With
+    `second_thread` the network runs up to `AHEAD_BATCHES` batches ahead on a thread of its
+    own, so it and the caller's work share two cores (torch and OpenCV release the GIL); else
+    in turn with the caller. Torch runs on one thread either way (`INFERENCE_THREADS`; the
+    caller's setting is restored). The batches are the same either way, and so are the
+    outputs."""
     with torch.inference_mode():
         stem = _raw_stem(net)
     starts = iter(range(0, len(frames), batch))
@@ -467,24 +444,24 @@ def _rendered_batches(net: SegmenterNet, frames: np.ndarray, batch: int,
         torch.set_num_threads(INFERENCE_THREADS)
         try:
             for a in starts:
-                yield _render_batch(net, stem, frames[a : a + batch])
+                yield a, _classify_batch(net, stem, frames[a : a + batch])
         finally:
             torch.set_num_threads(threads)
         return
     pool = ThreadPoolExecutor(1, initializer=torch.set_num_threads,
                               initargs=(INFERENCE_THREADS,))
 
-    def submit(a: int) -> Future:
-        return pool.submit(_render_batch, net, stem, frames[a : a + batch])
+    def submit(a: int) -> tuple[int, Future]:
+        return a, pool.submit(_classify_batch, net, stem, frames[a : a + batch])
 
     try:
         pending = deque(submit(a) for a in itertools.islice(starts, AHEAD_BATCHES))
         while pending:
-            future = pending.popleft()
+            a, future = pending.popleft()
             following = next(starts, None)
             if following is not None:
                 pending.append(submit(following))
-            yield future.result()
+            yield a, future.result()
     finally:
         pool.shutdown(cancel_futures=True)
 
@@ -569,11 +546,7 @@ def _one_agent(classes: np.ndarray) -> np.ndarray:
 
 def canonical(seen: Classified, t: int, frame: np.ndarray) -> np.ndarray:
     """Frame t's reading -> the full-size canonical rendering (RGB) of `canonical_codes`."""
-    return codes_rgb(canonical_codes(seen, t, frame))
-
-
-def codes_rgb(code: np.ndarray) -> np.ndarray:
-    """A canonical rendering's codes (H, W) -> its RGB picture (H, W, 3)."""
+    code = canonical_codes(seen, t, frame)
     return cv2.LUT(cv2.merge([code, code, code]), CODE_RGB.reshape(256, 1, 3))
 
 
@@ -581,63 +554,37 @@ def canonical_codes(seen: Classified, t: int, frame: np.ndarray) -> np.ndarray:
     """Frame t's reading -> the full-size canonical rendering as codes (indices into
     `CODE_RGB`): the agent's classes (its largest region), objects where the smooth object
     margin is positive (in the palette colour of the filtered hue), markers where the marker
-    margin is too; object and bin classes are background here."""
-    return _painted(_unpainted(seen, t, frame))
-
-
-@dataclass(frozen=True)
-class _Unpainted:
-    """A canonical rendering before its objects are painted: the agent's codes (H, W), and
-    in the box around the objects (None without any) their pixels, the filtered hue of each,
-    and the marker pixels."""
-
-    code: np.ndarray
-    box: tuple[slice, slice] | None = None
-    obj: np.ndarray | None = None  # (bh, bw) bool
-    hue: np.ndarray | None = None  # (n,) uint8, of obj's true pixels in row-major order
-    marker: np.ndarray | None = None  # (bh, bw) bool
-
-
-def _unpainted(seen: Classified, t: int, frame: np.ndarray) -> _Unpainted:
-    """Frame t's rendering up to painting: OpenCV calls on whole maps, which release the GIL,
-    so the network's thread makes these (`_render_batch`). Hues are read only in the box
+    margin is too; object and bin classes are background here. Hues are read only in the box
     around the objects."""
     h, w = frame.shape[:2]
     code = _upscaled(cv2.LUT(_one_agent(seen.classes[t]), CLASS_CODE), h, w, smooth=False)
     obj = _upscaled(seen.object_margin[t], h, w, smooth=True) > 0
-    x, y, bw, bh = cv2.boundingRect(obj.view(np.uint8))
-    if not bw:
-        return _Unpainted(code)
-    r = HUE_BLUR_PX // 2
-    x0, y0, x1, y1 = max(x - r, 0), max(y - r, 0), min(x + bw + r, w), min(y + bh + r, h)
-    hsv = cv2.cvtColor(cv2.blur(frame[y0:y1, x0:x1], (HUE_BLUR_PX, HUE_BLUR_PX)),
-                       cv2.COLOR_RGB2HSV)
-    box = (slice(y, y + bh), slice(x, x + bw))
-    o = obj[box]
-    hue = hsv[y - y0 : y - y0 + bh, x - x0 : x - x0 + bw, 0][o]
-    marker = o & (_upscaled(seen.marker_margin[t], h, w, smooth=True)[box] > 0)
-    return _Unpainted(code, box, o, hue, marker)
+    if obj.any():
+        x, y, bw, bh = cv2.boundingRect(obj.view(np.uint8))
+        r = HUE_BLUR_PX // 2
+        x0, y0, x1, y1 = max(x - r, 0), max(y - r, 0), min(x + bw + r, w), min(y + bh + r, h)
+        hsv = cv2.cvtColor(cv2.blur(frame[y0:y1, x0:x1], (HUE_BLUR_PX, HUE_BLUR_PX)),
+                           cv2.COLOR_RGB2HSV)
+        box = (slice(y, y + bh), slice(x, x + bw))
+        inner = (slice(y - y0, y - y0 + bh), slice(x - x0, x - x0 + bw))
+        o = obj[box]
+        painted = code[box]
+        painted[o] = _region_colours(o, hsv[inner][..., 0][o])
+        marker = o & (_upscaled(seen.marker_margin[t], h, w, smooth=True)[box] > 0)
+        painted[marker] = MARKER
+    return code
 
 
-def _painted(u: _Unpainted) -> np.ndarray:
-    """The codes of a rendering with its objects painted (`_region_colours`) and their
-    markers."""
-    if u.box is not None:
-        painted = u.code[u.box]
-        painted[u.obj] = _region_colours(u.obj, u.hue)
-        painted[u.marker] = MARKER
-    return u.code
-
-
-def _code_reader(first: np.ndarray):
-    """A function (codes) -> the detections on a canonical rendering, for an episode whose
-    first rendering's codes are `first`. Renderings are clean, so the detector reads their
-    codes directly (`CodeDetector`); should the first look noisy to the detector, which would
-    median-filter it, it reads the RGB renderings instead."""
-    if is_noisy(codes_rgb(first)):
+def _canonical_reader(seen: Classified, frame: np.ndarray):
+    """A function (reading, t, frame) -> the detections on frame t's canonical rendering, for
+    an episode whose first reading and frame are given. Renderings are clean, so the detector
+    reads their codes directly (`CodeDetector`); should the first look noisy to the detector,
+    which would median-filter it, it reads the RGB renderings instead."""
+    if is_noisy(canonical(seen, 0, frame)):
         rgb = IncrementalDetector()
-        return lambda codes: rgb.detect(codes_rgb(codes))
-    return CodeDetector(CODE_RGB).detect
+        return lambda s, t, f: rgb.detect(canonical(s, t, f))
+    codes = CodeDetector(CODE_RGB)
+    return lambda s, t, f: codes.detect(canonical_codes(s, t, f))
 
 
 STILL_PX = 3.0  # a track whose points all lie this close to their median never moved

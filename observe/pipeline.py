@@ -8,10 +8,8 @@ least a third of an object is visible, behaviour labels per frame), never a live
 
 from __future__ import annotations
 
-import itertools
 import time
 from collections.abc import Iterable, Iterator
-from contextlib import closing
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -111,61 +109,33 @@ def choose_perception(first_frame: np.ndarray, perception: str) -> str:
     return "learned" if noise_sigma(first_frame) > AUTO_LEARNED_SIGMA else "classic"
 
 
-def stream_classic(frames: Iterable[np.ndarray], camera: CameraModel
-                   ) -> tuple[tuple[BinObservation, ...], Iterator[FrameDetections]]:
-    """Bins (from the first frame) and the per-frame detections by colour thresholds as the
-    (H, W, 3) uint8 RGB frames come, so a stream needs no frame kept."""
-    frames = iter(frames)
-    first = next(frames, None)
-    if first is None:
-        raise ImitateError("the frame stream is empty; perception needs at least one frame")
+def detect_classic(frames: Iterable[np.ndarray], camera: CameraModel
+                   ) -> tuple[tuple[BinObservation, ...], tuple[FrameDetections, ...]]:
+    """Bins (from the first frame) and per-frame detections by colour thresholds, each
+    (H, W, 3) uint8 RGB frame read as it comes, so a stream needs no frame kept."""
     detector = IncrementalDetector()
-    return (detect_bins(first, camera),
-            (detector.detect(f) for f in itertools.chain([first], frames)))
+    bins: tuple[BinObservation, ...] = ()
+    detections = []
+    for frame in frames:
+        if not detections:
+            bins = detect_bins(frame, camera)
+        detections.append(detector.detect(frame))
+    return bins, tuple(detections)
 
 
-def stream_detections(frames: np.ndarray, camera: CameraModel, perception: str,
-                      weights: Path | None = None
-                      ) -> tuple[tuple[BinObservation, ...], Iterator[FrameDetections]]:
-    """Bins and the per-frame detections as they come, by colour thresholds (`classic`, one
-    thread) or on the canonical renderings of the learned segmenter (`learned`, torch
-    imported only then; the network runs on a second thread and the hand is added where it
-    missed it, `observe.learned.stream_learned`)."""
+def detect_all(frames: np.ndarray, camera: CameraModel, perception: str,
+               weights: Path | None = None
+               ) -> tuple[tuple[BinObservation, ...], tuple[FrameDetections, ...]]:
+    """Bins and per-frame detections, by colour thresholds (`classic`, one thread) or on the
+    canonical renderings of the learned segmenter (`learned`, torch imported only then; the
+    network runs on a second thread and the hand is added where it missed it,
+    `observe.learned.detect_learned`)."""
     if perception == "classic":
-        return stream_classic(frames, camera)
-    from observe.learned import load_weights, stream_learned
+        return detect_classic(frames, camera)
+    from observe.learned import detect_learned, load_weights
 
-    return stream_learned(load_weights(weights, frames.shape[2], frames.shape[1]), frames,
+    return detect_learned(load_weights(weights, frames.shape[2], frames.shape[1]), frames,
                           camera)
-
-
-def detect_and_track(bins: tuple[BinObservation, ...], detections: Iterator[FrameDetections],
-                     camera: CameraModel, frame_period_s: float, learned: bool,
-                     frames: np.ndarray | None = None
-                     ) -> tuple[tuple[FrameDetections, ...], Tracks, float]:
-    """Detections, kept, and tracks, tracking each frame as its detections come (on the
-    learned path, beside the network's thread), less still decoys on the learned path (which
-    reads `frames`); and the seconds spent waiting for detections."""
-    kept: list[FrameDetections] = []
-    waited = 0.0
-
-    def timed() -> Iterator[FrameDetections]:
-        nonlocal waited
-        with closing(detections):
-            while True:
-                start = time.perf_counter()
-                dets = next(detections, None)
-                waited += time.perf_counter() - start
-                if dets is None:
-                    return
-                kept.append(dets)
-                yield dets
-
-    tracks = track(timed(), camera, frame_period_s, bins,
-                   LEARNED_TRACKING if learned else None)
-    if learned:
-        tracks = drop_learned_strays(tracks, frames)
-    return tuple(kept), tracks, waited
 
 
 def drop_learned_strays(tracks: Tracks, frames: np.ndarray) -> Tracks:
@@ -205,10 +175,12 @@ def observe_frames(frames: np.ndarray, camera: CameraModel, frame_period_s: floa
     `perception` picks the segmentation (`PERCEPTION`); `weights` the learned one's file
     (default: the shipped weights)."""
     check_frames(frames, camera)
+    seconds: dict[str, float] = {}
     start = time.perf_counter()
     chosen = choose_perception(frames[0], perception)
-    bins, detections = stream_detections(frames, camera, chosen, weights)
-    return _observed(bins, detections, camera, frame_period_s, start, chosen, frames)
+    bins, detections = detect_all(frames, camera, chosen, weights)
+    seconds["detect"], start = _lap(start)
+    return _observed(bins, detections, camera, frame_period_s, seconds, start, chosen, frames)
 
 
 def observe_stream(frames: Iterable[np.ndarray], camera: CameraModel, frame_period_s: float
@@ -221,34 +193,39 @@ def observe_stream(frames: Iterable[np.ndarray], camera: CameraModel, frame_peri
                 check_frames(frame[None], camera)
             yield frame
 
+    seconds: dict[str, float] = {}
     start = time.perf_counter()
-    bins, detections = stream_classic(checked(frames), camera)
-    return _observed(bins, detections, camera, frame_period_s, start, "classic")
+    bins, detections = detect_classic(checked(frames), camera)
+    if not detections:
+        raise ImitateError("the frame stream is empty; perception needs at least one frame")
+    seconds["detect"], start = _lap(start)
+    return _observed(bins, detections, camera, frame_period_s, seconds, start, "classic")
 
 
-def _observed(bins: tuple[BinObservation, ...], detections: Iterator[FrameDetections],
-              camera: CameraModel, frame_period_s: float, start: float, chosen: str,
-              frames: np.ndarray | None = None) -> Observation:
-    """Detections and tracks as they come (`detect_and_track`), then fluents, segments, the
-    demonstration model; `stage_seconds` counts the time spent waiting for detections as
-    `detect` and the rest of the time until the tracks as `track`."""
-    kept, tracks, waited = detect_and_track(bins, detections, camera, frame_period_s,
-                                            chosen == "learned", frames)
+def _observed(bins: tuple[BinObservation, ...], detections: tuple[FrameDetections, ...],
+              camera: CameraModel, frame_period_s: float, seconds: dict[str, float],
+              start: float, chosen: str, frames: np.ndarray | None = None) -> Observation:
+    """The stages after detection: tracks (less still decoys on the learned path, which reads
+    `frames`), fluents, segments, the demonstration model."""
+    learned = chosen == "learned"
+    tracks = track(detections, camera, frame_period_s, bins,
+                   LEARNED_TRACKING if learned else None)
+    if learned:
+        tracks = drop_learned_strays(tracks, frames)
     if not tracks.track_ids:
         raise ImitateError(
-            f"no object was found in the {len(kept)} frames of {camera.width_px}x"
+            f"no object was found in the {len(detections)} frames of {camera.width_px}x"
             f"{camera.height_px} px: perception needs items in view; observe frames of a scene "
             "with items, e.g. a recording written by `imitate demo`"
         )
-    tracked_s, start = _lap(start)
-    seconds = {"detect": waited, "track": tracked_s - waited}
+    seconds["track"], start = _lap(start)
     fluents = fluents_from_tracks(tracks)
     seconds["fluents"], start = _lap(start)
     segments = segment_fluents(fluents)
     seconds["segment"], start = _lap(start)
     model = demonstration_model(segments)
     seconds["model"], _ = _lap(start)
-    return Observation(bins, kept, tracks, fluents, segments, model, seconds, chosen)
+    return Observation(bins, detections, tracks, fluents, segments, model, seconds, chosen)
 
 
 def _lap(start: float) -> tuple[float, float]:

@@ -34,6 +34,7 @@ from observe.learned import (
     save_weights,
     train_segmenter,
 )
+from observe.pipeline import detect_all
 from world.demonstrator import demonstration_script
 from world.episode import run_episode
 from world.errors import ImitateError
@@ -108,7 +109,7 @@ def test_shipped_weights_find_the_items_of_a_hard_frame(hard_data):
     net = load_weights(None, 400, 250)
     classes = classify(net, episode.frames[:1])
     assert classes.classes.shape == classes.object_margin.shape == (1, 125, 200)
-    bins, dets = detect_learned(net, episode.frames[:1], episode.camera)
+    bins, dets = detect_all(episode.frames[:1], episode.camera, "learned")
     assert [b.colour for b in bins] == [b.colour for b in sorted(spec.bins, key=lambda b: b.x_m)]
     truth = episode.camera.to_px(episode.truth.xy_m[0])
     found = np.array([d.xy_px for d in dets[0].objects])
@@ -142,10 +143,11 @@ def test_the_detector_reads_the_codes_as_it_reads_the_rgb_rendering(hard_data):
 
 
 def test_the_network_thread_changes_no_detection(hard_data, monkeypatch):
-    """The network classifies and renders batches ahead on a second thread (on one core, in
-    turn): the bins and detections equal those of classifying every frame first and reading
-    the renderings after, for any batch size (more batches than the network may run ahead);
-    torch's thread count is the caller's after."""
+    """The network runs batches ahead on a second thread (on one core, in turn) and the hand
+    is searched for as detections come: the bins and detections equal those of classifying
+    every frame first, reading them after and filling in the hand last, for any batch size
+    (more batches than the network may run ahead); torch's thread count is the caller's
+    after."""
     import observe.learned
 
     _, episode, _ = hard_data
@@ -156,7 +158,7 @@ def test_the_network_thread_changes_no_detection(hard_data, monkeypatch):
         monkeypatch.setattr(observe.learned, "usable_cores", lambda n=cores: n)
         seen = classify(net, frames, batch)
         read_codes = CodeDetector(CODE_RGB)
-        one = tuple(HandSearch(frames).fill(read_codes.detect(canonical_codes(seen, t, f))
+        one = HandSearch(frames).fill(tuple(read_codes.detect(canonical_codes(seen, t, f))
                                             for t, f in enumerate(frames)))
         bins, dets = detect_learned(net, frames, camera, batch)
         assert bins == bins_from_classes(seen.classes[0], frames[:15], camera)
@@ -173,16 +175,16 @@ def test_the_network_runs_a_bounded_number_of_batches_ahead(monkeypatch):
 
     done: list[int] = []
 
-    def render_batch(net, stem, frames):
+    def classify_batch(net, stem, frames):
         done.append(len(done))
-        return len(done), None
+        return len(done)
 
-    monkeypatch.setattr(observe.learned, "_render_batch", render_batch)
+    monkeypatch.setattr(observe.learned, "_classify_batch", classify_batch)
     net = load_weights(None, 400, 250)
     frames = np.zeros((4 * 40, 4, 4, 3), np.uint8)
     taken = 0
-    for seen, _ in observe.learned._rendered_batches(net, frames, 4, second_thread=True):
-        assert seen == taken + 1  # in order
+    for a, seen in observe.learned._classified_batches(net, frames, 4, second_thread=True):
+        assert a == 4 * taken and seen == taken + 1
         taken += 1
         time.sleep(0.005)  # a slow caller: the thread would run to the end if unbounded
         assert len(done) <= taken + AHEAD_BATCHES
