@@ -17,7 +17,8 @@ kinematics alone, and labels every frame with the same `label_of`:
   grasp is the middle of the hand's still stretch between its descent and its lift (the
   hand settles, closes, pauses and lifts), the item rests until the grasp, and the run ends
   at the release a two-regime fit finds (held by the hand, then in free flight), or, for an
-  item set down (still where the hand left it), where it came to rest; it rests from there
+  item set down (still where the hand left it), mid-way through the hand's still stretch
+  before it lifts away (it lowers, settles, lets go, pauses and lifts); it rests from there
   while the hand leaves.
 - pushed: the object touches the pusher's known body outline.
 - falling / bouncing: the truth's state machine (bouncing from an impact until the object has
@@ -131,9 +132,9 @@ class SegmentConfig:
         "noisy_settle_extra_frames": Rule(0, 1000, doc="frames a noisy track must be calm beyond "
                                           "the truth's settling frames to end a bounce"),
         "set_down_frames": Rule(1, 10_000, doc="a noisy item still this many frames past a "
-                                "carry's end was set down where it came to rest"),
+                                "carry's end and the hand's lift was set down"),
         "grasp_window_frames": Rule(3, 1000, doc="frames either side of a noisy carry's "
-                                    "start searched for the hand's still stretch"),
+                                    "start (and end) searched for the hand's still stretch"),
         "impact_half_frames": Rule(2, 100, doc="frames either side of a break that a noisy "
                                    "track's two-parabola impact fit reads"),
         "bin_settled_frames": Rule(1, 10_000, doc="a noisy item this many frames inside a "
@@ -408,21 +409,26 @@ def grasp_frame(hand_y_m: np.ndarray, start: int, window_frames: int) -> int:
     return start if fit is None else lo + (fit[0] + fit[1]) // 2
 
 
-def set_down(start: int, end: int, rests: list[tuple[int, int]], xy_m: np.ndarray,
-             after_frames: int, radius_m: float) -> int:
-    """The end of a carry [start, end) on a noisy track where the item was set down: the
-    start of the last rest run (`rest_runs`, half-open) that begins inside the carry, when
-    the item's (T, 2) position `after_frames` past the end is within `radius_m` of where it
-    came to rest (it stayed where the hand left it; a dropped item falls away at once);
-    `end` when there is none. The hand lets go as it stops, while the offset test holds the
-    carry until the hand moves off."""
-    inside = [a for a, _ in rests if start < a < end]
-    if not inside:
-        return end
-    after = min(end + after_frames, len(xy_m) - 1)
-    if np.linalg.norm(xy_m[after] - xy_m[inside[-1]]) < radius_m:
-        return inside[-1]
-    return end
+def set_down(start: int, end: int, xy_m: np.ndarray, hand_y_m: np.ndarray, window_frames: int,
+             after_frames: int, radius_m: float) -> int | None:
+    """The release of a noisy carry [start, end) that set its item down, or None: the hand
+    lowers the item, comes to rest, lets go, pauses and lifts away, so it is let go mid-way
+    through the hand's still stretch (`hold_fit` of the hand's measured (T,) height, NaN where
+    unseen, over `window_frames` either side of `end`), as it closes mid-way through the
+    stretch at a grasp; a set-down item stays there (its (T, 2) position `after_frames` past
+    the hand's lift and the carry's end is within `radius_m` of where it was let go), a
+    dropped one falls away.
+    The offset test ends such a carry anywhere between the item's arrival and the hand's
+    lift: the occluding hand moves the item's measured position as it settles and leaves."""
+    lo = max(end - window_frames, start + 1)
+    fit = hold_fit(hand_y_m[lo : end + window_frames])
+    if fit is None:
+        return None
+    release, lift = lo + (fit[0] + fit[1]) // 2, lo + fit[1]
+    after = min(max(lift, end) + after_frames, len(xy_m) - 1)
+    if release >= len(xy_m) or np.linalg.norm(xy_m[after] - xy_m[release]) >= radius_m:
+        return None
+    return release
 
 
 def _merge_close(runs: list[tuple[int, int]], gap_frames: int) -> list[tuple[int, int]]:
@@ -437,8 +443,7 @@ def _merge_close(runs: list[tuple[int, int]], gap_frames: int) -> list[tuple[int
 
 
 def _carried(p: np.ndarray, fl: Fluents, cfg: SegmentConfig, hand: np.ndarray,
-             noisy: bool = False, rests: dict[int, list[tuple[int, int]]] | None = None
-             ) -> np.ndarray:
+             noisy: bool = False) -> np.ndarray:
     """(T, K) runs where the hand-object offset holds still within reach and the hand travels
     (`hand`: the agent's positions, (T, 2) m); on `noisy` tracks runs less than
     `release_look_frames` apart are one carry, and each ends where the measured positions
@@ -475,8 +480,10 @@ def _carried(p: np.ndarray, fl: Fluents, cfg: SegmentConfig, hand: np.ndarray,
                     b = max(start + 1, release_onset(fl.raw_xy_m[:, k], hand, b,
                                                      cfg.gravity_mps2, fl.frame_period_s,
                                                      cfg.release_look_frames))
-                    b = set_down(start, b, (rests or {}).get(k, []), p[:, k],
-                                 cfg.set_down_frames, cfg.grasp_rest_radius_m)
+                    put = set_down(start, b, p[:, k], fl.agent_xy_m[:, 1],
+                                   cfg.grasp_window_frames, cfg.set_down_frames,
+                                   cfg.grasp_rest_radius_m)
+                    b = b if put is None else put
                 out[start:b, k] = True
     return out
 
@@ -647,7 +654,7 @@ def kinematic_facts(fl: Fluents, config: SegmentConfig | None = None) -> FactArr
         own[:, noisy] = kink_impacts(fl.raw_xy_m[:, noisy], dt, cfg.impact_half_frames,
                                      cfg.kink_mps) & ~_settled_in_bin(fl, p[:, noisy],
                                                                      cfg.bin_settled_frames)
-    carried = _carried(p, fl, cfg, agent, noisy=noise_m > 0, rests=rests)
+    carried = _carried(p, fl, cfg, agent, noisy=noise_m > 0)
     near_clipped = binary_dilation(fl.partial, np.ones((5, 1), dtype=bool))
     own &= ~carried & ~near_clipped
     impact = own

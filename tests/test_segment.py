@@ -234,25 +234,30 @@ def _set_down_fluents(seed: int, sigma_m: float = 0.0015):
                    np.zeros((t_n, 2)), ())
 
 
-def test_a_noisy_item_set_down_is_let_go_where_it_came_to_rest():
-    """On a noisy track the offset test holds a carry until the hand moves off the item it
-    set down; the carry ends where the item came to rest instead, and the item rests from
-    there on while the hand leaves."""
+def test_a_noisy_item_set_down_is_let_go_mid_way_through_the_hands_pause():
+    """The hand lowers the item onto the floor (frame 80), holds still, lets go and lifts
+    away (frame 95): on a noisy track the offset test holds the carry until the hand moves
+    off, and the item's arrival on the floor is not the release either; the carry ends
+    mid-way through the hand's still stretch (87), as a grasp begins mid-way through one,
+    and the item rests from there on while the hand leaves."""
     from observe.fluents import finite_runs
     from observe.segment import set_down
 
     for seed in range(3):
         fl = _set_down_fluents(seed)
         runs = finite_runs(kinematic_facts(fl).carried[:, 0])
-        assert len(runs) == 1 and abs(runs[0][1] - 80) <= 3
+        assert len(runs) == 1 and abs(runs[0][1] - 87) <= 1
         labels = segment_fluents(fl).labels[:, 0]
-        assert (labels[85:] == Behaviour.resting).all()
-    # a rest inside the carry that the item leaves (it was dropped) moves nothing
-    xy = np.zeros((60, 2))
-    xy[30:, 1] = -1.0
-    assert set_down(5, 30, [(20, 30)], xy, 5, 0.02) == 30
-    assert set_down(5, 30, [(20, 60)], np.zeros((60, 2)), 5, 0.02) == 20
-    assert set_down(5, 30, [], xy, 5, 0.02) == 30
+        assert (labels[95:] == Behaviour.resting).all()
+    fl = _set_down_fluents(0)
+    hand_y = fl.agent_xy_m[:, 1]
+    assert abs(set_down(30, 92, fl.raw_xy_m[:, 0], hand_y, 20, 5, 0.02) - 87) <= 1
+    # an item that falls away once the hand stops was dropped, not set down
+    dropped = fl.raw_xy_m[:, 0].copy()
+    dropped[90:, 1] -= 0.3
+    assert set_down(30, 92, dropped, hand_y, 20, 5, 0.02) is None
+    # a hand not seen enough to fit finds nothing
+    assert set_down(30, 92, fl.raw_xy_m[:, 0], np.full(140, np.nan), 20, 5, 0.02) is None
 
 
 def test_a_noisy_grasp_is_dated_mid_way_between_the_hands_arrival_and_its_lift():
