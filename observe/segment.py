@@ -18,8 +18,9 @@ kinematics alone, and labels every frame with the same `label_of`:
   hand settles, closes, pauses and lifts), the item rests until the grasp, and the run ends
   at the release a two-regime fit finds (held by the hand, then in free flight), or, for an
   item set down (still where the hand left it), mid-way through the hand's still stretch
-  before it lifts away (it lowers, settles, lets go, pauses and lifts); it rests from there
-  while the hand leaves.
+  before it lifts away (it lowers, settles, lets go, pauses and lifts); from there it falls
+  for the free-fall time of its drop (`fall_frames`), moves on the floor for
+  `landing_frames` (a ball rolls, a block slides) and rests while the hand leaves.
 - pushed: the object touches the pusher's known body outline.
 - falling / bouncing: the truth's state machine (bouncing from an impact until the object has
   been in contact with |vy| < `SETTLE_VY_MPS` for `SETTLE_FRAMES`, on noisy tracks
@@ -31,7 +32,8 @@ kinematics alone, and labels every frame with the same `label_of`:
 - speed and spin for resting / rolling / sliding: the smaller of the backward and forward
   steps (a one-frame jump is not motion), median-filtered.
 
-Labels are cleaned (runs shorter than `min_segment_frames` merge into their neighbour) and cut
+Labels are cleaned (runs shorter than `min_segment_frames` merge into their neighbour, but for
+a set-down's fall and landing, which the release justifies) and cut
 into segments; a state (feature values) sits at each change point, so n behaviours give n + 1
 states.
 """
@@ -100,6 +102,7 @@ class SegmentConfig:
     grasp_window_frames: int = 20
     impact_half_frames: int = 10
     bin_settled_frames: int = 15
+    landing_frames: int = 2
 
     FIELDS: ClassVar[Rules] = {
         "gravity_mps2": Rule(0.0, 50.0, "m/s^2", open_lo=True),
@@ -139,6 +142,8 @@ class SegmentConfig:
                                    "track's two-parabola impact fit reads"),
         "bin_settled_frames": Rule(1, 10_000, doc="a noisy item this many frames inside a "
                                    "bin's pit takes no new impact"),
+        "landing_frames": Rule(0, 1000, doc="frames a noisy item set down moves on the floor "
+                               "after its fall before it rests"),
         "grasp_rest_radius_m": Rule(0.0, 1.0, "m", doc="a noisy item this close to where it "
                                     "is grasped rests until the grasp"),
     }
@@ -196,6 +201,7 @@ class FactArrays:
     bouncing: np.ndarray
     in_bin: np.ndarray
     bin_index: np.ndarray
+    set_down: np.ndarray  # a set-down item's fall and landing, kept through label cleaning
     position_noise_m: float = 0.0  # the noisiest denoised track's (0: none was noisy)
 
 
@@ -410,8 +416,9 @@ def grasp_frame(hand_y_m: np.ndarray, start: int, window_frames: int) -> int:
 
 
 def set_down(start: int, end: int, xy_m: np.ndarray, hand_y_m: np.ndarray, window_frames: int,
-             after_frames: int, radius_m: float) -> int | None:
-    """The release of a noisy carry [start, end) that set its item down, or None: the hand
+             after_frames: int, radius_m: float) -> tuple[int, int, int] | None:
+    """(hold start, release, lift) of a noisy carry [start, end) that set its item down, or
+    None: the hand
     lowers the item, comes to rest, lets go, pauses and lifts away, so it is let go mid-way
     through the hand's still stretch (`hold_fit` of the hand's measured (T,) height, NaN where
     unseen, over `window_frames` either side of `end`), as it closes mid-way through the
@@ -428,7 +435,25 @@ def set_down(start: int, end: int, xy_m: np.ndarray, hand_y_m: np.ndarray, windo
     after = min(max(lift, end) + after_frames, len(xy_m) - 1)
     if release >= len(xy_m) or np.linalg.norm(xy_m[after] - xy_m[release]) >= radius_m:
         return None
-    return release
+    return lo + fit[0], release, lift
+
+
+def fall_frames(item_y_m: np.ndarray, hand_y_m: np.ndarray, start: int, hold: tuple[int, int, int],
+                after_frames: int, gravity_mps2: float, dt: float) -> int:
+    """Frames a set-down item falls after its release (at least one, the truth's shortest
+    fall): the free-fall time sqrt(2 h / g) of its drop h from where the hand held it (the
+    hand's height over its still stretch plus the item's median offset from the hand over
+    the carry [start, release): the hand covers the item alike all along) to where it rests
+    after the hand's lift (the median over `after_frames` from `after_frames` past it).
+    `hold` is `set_down`'s; measured (T,) heights, NaN where unseen."""
+    h0, release, lift = hold
+    rest = item_y_m[lift + after_frames : lift + 2 * after_frames]
+    offset = item_y_m[start:release] - hand_y_m[start:release]
+    held = hand_y_m[h0:release]
+    if not (np.isfinite(rest).any() and np.isfinite(offset).any() and np.isfinite(held).any()):
+        return 1
+    drop = float(np.nanmedian(held) + np.nanmedian(offset) - np.nanmedian(rest))
+    return max(1, round(np.sqrt(2.0 * max(drop, 0.0) / gravity_mps2) / dt))
 
 
 def _merge_close(runs: list[tuple[int, int]], gap_frames: int) -> list[tuple[int, int]]:
@@ -443,15 +468,17 @@ def _merge_close(runs: list[tuple[int, int]], gap_frames: int) -> list[tuple[int
 
 
 def _carried(p: np.ndarray, fl: Fluents, cfg: SegmentConfig, hand: np.ndarray,
-             noisy: bool = False) -> np.ndarray:
+             noisy: bool = False) -> tuple[np.ndarray, list[tuple[int, int, int]]]:
     """(T, K) runs where the hand-object offset holds still within reach and the hand travels
     (`hand`: the agent's positions, (T, 2) m); on `noisy` tracks runs less than
     `release_look_frames` apart are one carry, and each ends where the measured positions
-    show the flight begin (`release_onset`)."""
+    show the flight begin (`release_onset`) or the hand let go of an item it set down
+    (`set_down`); and those set-downs as (track, release, `fall_frames`)."""
     t_n, k_n = p.shape[:2]
     out = np.zeros((t_n, k_n), dtype=bool)
+    put_down: list[tuple[int, int, int]] = []
     if fl.agent != "hand" or not np.isfinite(hand).any():
-        return out
+        return out, put_down
     seen = np.isfinite(hand).all(axis=1)
     hand = _fill_nan(hand)
     offset = p - hand[:, None, :]
@@ -483,9 +510,13 @@ def _carried(p: np.ndarray, fl: Fluents, cfg: SegmentConfig, hand: np.ndarray,
                     put = set_down(start, b, p[:, k], fl.agent_xy_m[:, 1],
                                    cfg.grasp_window_frames, cfg.set_down_frames,
                                    cfg.grasp_rest_radius_m)
-                    b = b if put is None else put
+                    if put is not None:
+                        b = put[1]
+                        put_down.append((k, b, fall_frames(
+                            fl.raw_xy_m[:, k, 1], fl.agent_xy_m[:, 1], start, put,
+                            cfg.set_down_frames, cfg.gravity_mps2, fl.frame_period_s)))
                 out[start:b, k] = True
-    return out
+    return out, put_down
 
 
 def _before_grasp(p: np.ndarray, carried: np.ndarray, radius_m: float) -> np.ndarray:
@@ -654,7 +685,7 @@ def kinematic_facts(fl: Fluents, config: SegmentConfig | None = None) -> FactArr
         own[:, noisy] = kink_impacts(fl.raw_xy_m[:, noisy], dt, cfg.impact_half_frames,
                                      cfg.kink_mps) & ~_settled_in_bin(fl, p[:, noisy],
                                                                      cfg.bin_settled_frames)
-    carried = _carried(p, fl, cfg, agent, noisy=noise_m > 0)
+    carried, put_down = _carried(p, fl, cfg, agent, noisy=noise_m > 0)
     near_clipped = binary_dilation(fl.partial, np.ones((5, 1), dtype=bool))
     own &= ~carried & ~near_clipped
     impact = own
@@ -684,6 +715,17 @@ def kinematic_facts(fl: Fluents, config: SegmentConfig | None = None) -> FactArr
         state &= ~(carried[t] | (calm_run >= settle_frames))
         bouncing[t] = state
     falling = ~contact & ~bouncing & ~carried & (speed > REST_SPEED_MPS)
+    # A set-down item falls from the release, lands with the speed its fall gave it and moves
+    # on the floor for `landing_frames` (rolling or sliding by its shape) before it rests.
+    fall, landing = np.zeros_like(carried), np.zeros_like(carried)
+    for k, release, n_fall in put_down:
+        fall[release : release + n_fall, k] = True
+        landing[release + n_fall : release + n_fall + cfg.landing_frames, k] = True
+        speed[landing[:, k], k] = cfg.gravity_mps2 * n_fall * dt
+    falling = (falling | fall) & ~landing
+    bouncing &= ~(fall | landing)
+    slip = np.where(landing, 0.0, slip)
+    omega = np.where(landing, 0.0, omega)
     return FactArrays(
         speed_mps=speed,
         omega_radps=omega,
@@ -696,6 +738,7 @@ def kinematic_facts(fl: Fluents, config: SegmentConfig | None = None) -> FactArr
         bouncing=bouncing,
         in_bin=bins >= 0,
         bin_index=bins,
+        set_down=fall | landing,
         position_noise_m=noise_m,
     )
 
@@ -723,8 +766,10 @@ def label_frames(fl: Fluents, facts: FactArrays) -> np.ndarray:
     return labels
 
 
-def clean_labels(labels: np.ndarray, min_frames: int) -> np.ndarray:
-    """Merge runs shorter than `min_frames` into the preceding run (the first into the next)."""
+def clean_labels(labels: np.ndarray, min_frames: int, keep: np.ndarray | None = None
+                 ) -> np.ndarray:
+    """Merge runs shorter than `min_frames` into the preceding run (the first into the next),
+    except runs with a frame of the (T, K) `keep` mask."""
     out = labels.copy()
     if min_frames <= 1:
         return out
@@ -736,7 +781,8 @@ def clean_labels(labels: np.ndarray, min_frames: int) -> np.ndarray:
             starts = np.flatnonzero(np.diff(col, prepend=col[0] - 1))
             ends = np.append(starts[1:], len(col))
             for a, b in zip(starts, ends, strict=True):
-                if b - a < min_frames and len(starts) > 1:
+                if b - a < min_frames and len(starts) > 1 and not (
+                        keep is not None and keep[a:b, k].any()):
                     col[a:b] = col[a - 1] if a > 0 else col[b]
                     changed = True
                     break
@@ -788,7 +834,7 @@ def segment_fluents(fl: Fluents, config: SegmentConfig | None = None) -> Segment
     facts = kinematic_facts(fl, cfg)
     min_frames = cfg.min_segment_frames if facts.position_noise_m == 0 else max(
         cfg.min_segment_frames, cfg.noisy_min_segment_frames)
-    labels = clean_labels(label_frames(fl, facts), min_frames)
+    labels = clean_labels(label_frames(fl, facts), min_frames, facts.set_down)
     labels = _unobserved_to_nearest(labels, fl.observed)
     segs = segments_from_labels(labels, fl.track_ids)
     states, frames = [], []

@@ -251,13 +251,41 @@ def test_a_noisy_item_set_down_is_let_go_mid_way_through_the_hands_pause():
         assert (labels[95:] == Behaviour.resting).all()
     fl = _set_down_fluents(0)
     hand_y = fl.agent_xy_m[:, 1]
-    assert abs(set_down(30, 92, fl.raw_xy_m[:, 0], hand_y, 20, 5, 0.02) - 87) <= 1
+    start, release, lift = set_down(30, 92, fl.raw_xy_m[:, 0], hand_y, 20, 5, 0.02)
+    assert abs(start - 80) <= 2 and abs(release - 87) <= 1 and 95 <= lift <= 99  # eases in
     # an item that falls away once the hand stops was dropped, not set down
     dropped = fl.raw_xy_m[:, 0].copy()
     dropped[90:, 1] -= 0.3
     assert set_down(30, 92, dropped, hand_y, 20, 5, 0.02) is None
     # a hand not seen enough to fit finds nothing
     assert set_down(30, 92, fl.raw_xy_m[:, 0], np.full(140, np.nan), 20, 5, 0.02) is None
+
+
+def test_a_noisy_item_set_down_falls_lands_and_rests_through_the_label_cleaning():
+    """After the hand lets go of an item it set down, the item falls for its drop's free-fall
+    time (at least a frame), moves on the floor for `landing_frames` (a block slides, a ball
+    rolls) and rests: runs shorter than the noisy label cleaning that the release justifies,
+    kept through it (without the rule the carry runs straight into rest)."""
+    from observe.fluents import finite_runs
+    from observe.segment import SegmentConfig, fall_frames
+
+    for shape, moving in (("block", Behaviour.sliding), ("ball", Behaviour.rolling)):
+        for seed in range(3):
+            fl = replace(_set_down_fluents(seed), shape=(shape,))
+            end = finite_runs(kinematic_facts(fl).carried[:, 0])[0][1]
+            labels = segment_fluents(fl).labels[:, 0]
+            assert labels[end - 1] == Behaviour.carried
+            assert labels[end : end + 3].tolist() == [Behaviour.falling, moving, moving]
+            assert (labels[end + 3 :] == Behaviour.resting).all()
+            three = segment_fluents(fl, replace(SegmentConfig(), landing_frames=3)).labels[:, 0]
+            assert (three[end + 1 : end + 4] == moving).all() and three[end + 4] == 0
+    # the fall lasts sqrt(2 h / g): 10 cm held above where it rests is 4 frames at 30 /s
+    t = np.arange(60)
+    hand = np.where(t < 30, 1.2, 1.2 + 0.02 * (t - 30)).astype(float)
+    item = np.where(t < 30, 1.0, 0.9)
+    assert fall_frames(item, hand, 0, (20, 25, 30), 5, 9.81, 1 / 30) == 4
+    assert fall_frames(np.where(t < 30, 1.0, 1.0), hand, 0, (20, 25, 30), 5, 9.81, 1 / 30) == 1
+    assert fall_frames(item, np.full(60, np.nan), 0, (20, 25, 30), 5, 9.81, 1 / 30) == 1
 
 
 def test_a_noisy_grasp_is_dated_mid_way_between_the_hands_arrival_and_its_lift():
