@@ -16,9 +16,10 @@ kinematics alone, and labels every frame with the same `label_of`:
   hand last came to rest before lifting (a grasp needs a still hand). On noisy tracks the
   grasp is the middle of the hand's still stretch between its descent and its lift (the
   hand settles, closes, pauses and lifts), the item rests until the grasp, and the run ends
-  at the release a two-regime fit finds (held by the hand, then in free flight), or, for an
-  item set down (still where the hand left it), mid-way through the hand's still stretch
-  before it lifts away (it lowers, settles, lets go, pauses and lifts); from there it falls
+  at the release a two-regime fit finds (held by the hand, then in free flight). On every
+  track a carry that set its item down (still where the hand left it) ends mid-way through
+  the hand's still stretch before it lifts away (it lowers, settles, lets go, pauses and
+  lifts: under the hand the offset test cannot see the release); from there the item falls
   for the free-fall time of its drop (`fall_frames`), moves on the floor for
   `landing_frames` (a ball rolls, a block slides) and rests while the hand leaves.
 - pushed: the object touches the pusher's known body outline.
@@ -134,7 +135,7 @@ class SegmentConfig:
                                     "for the release"),
         "noisy_settle_extra_frames": Rule(0, 1000, doc="frames a noisy track must be calm beyond "
                                           "the truth's settling frames to end a bounce"),
-        "set_down_frames": Rule(1, 10_000, doc="a noisy item still this many frames past a "
+        "set_down_frames": Rule(1, 10_000, doc="an item still this many frames past a "
                                 "carry's end and the hand's lift was set down"),
         "grasp_window_frames": Rule(3, 1000, doc="frames either side of a noisy carry's "
                                     "start (and end) searched for the hand's still stretch"),
@@ -142,10 +143,11 @@ class SegmentConfig:
                                    "track's two-parabola impact fit reads"),
         "bin_settled_frames": Rule(1, 10_000, doc="a noisy item this many frames inside a "
                                    "bin's pit takes no new impact"),
-        "landing_frames": Rule(0, 1000, doc="frames a noisy item set down moves on the floor "
+        "landing_frames": Rule(0, 1000, doc="frames an item set down moves on the floor "
                                "after its fall before it rests"),
         "grasp_rest_radius_m": Rule(0.0, 1.0, "m", doc="a noisy item this close to where it "
-                                    "is grasped rests until the grasp"),
+                                    "is grasped rests until the grasp; an item set down "
+                                    "stays this close to where it was let go"),
     }
 
     def validate(self) -> SegmentConfig:
@@ -417,16 +419,15 @@ def grasp_frame(hand_y_m: np.ndarray, start: int, window_frames: int) -> int:
 
 def set_down(start: int, end: int, xy_m: np.ndarray, hand_y_m: np.ndarray, window_frames: int,
              after_frames: int, radius_m: float) -> tuple[int, int, int] | None:
-    """(hold start, release, lift) of a noisy carry [start, end) that set its item down, or
-    None: the hand
-    lowers the item, comes to rest, lets go, pauses and lifts away, so it is let go mid-way
-    through the hand's still stretch (`hold_fit` of the hand's measured (T,) height, NaN where
-    unseen, over `window_frames` either side of `end`), as it closes mid-way through the
-    stretch at a grasp; a set-down item stays there (its (T, 2) position `after_frames` past
-    the hand's lift and the carry's end is within `radius_m` of where it was let go), a
-    dropped one falls away.
-    The offset test ends such a carry anywhere between the item's arrival and the hand's
-    lift: the occluding hand moves the item's measured position as it settles and leaves."""
+    """(hold start, release, lift) of a carry [start, end) that set its item down, or None:
+    the hand lowers the item, comes to rest, lets go, pauses and lifts away, so it is let go
+    mid-way through the hand's still stretch (`hold_fit` of the hand's measured (T,) height,
+    NaN where unseen, over `window_frames` either side of `end`), as it closes mid-way
+    through the stretch at a grasp; a set-down item stays there (its (T, 2) position
+    `after_frames` past the hand's lift and the carry's end is within `radius_m` of where it
+    was let go), a dropped one falls away. The offset test ends such a carry anywhere between
+    the item's arrival and the hand's lift: the hand covering the item moves its measured
+    position as it settles and leaves, or holds it still."""
     lo = max(end - window_frames, start + 1)
     fit = hold_fit(hand_y_m[lo : end + window_frames])
     if fit is None:
@@ -507,6 +508,7 @@ def _carried(p: np.ndarray, fl: Fluents, cfg: SegmentConfig, hand: np.ndarray,
                     b = max(start + 1, release_onset(fl.raw_xy_m[:, k], hand, b,
                                                      cfg.gravity_mps2, fl.frame_period_s,
                                                      cfg.release_look_frames))
+                if b < t_n:
                     put = set_down(start, b, p[:, k], fl.agent_xy_m[:, 1],
                                    cfg.grasp_window_frames, cfg.set_down_frames,
                                    cfg.grasp_rest_radius_m)

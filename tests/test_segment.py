@@ -261,17 +261,18 @@ def test_a_noisy_item_set_down_is_let_go_mid_way_through_the_hands_pause():
     assert set_down(30, 92, fl.raw_xy_m[:, 0], np.full(140, np.nan), 20, 5, 0.02) is None
 
 
-def test_a_noisy_item_set_down_falls_lands_and_rests_through_the_label_cleaning():
+def test_an_item_set_down_falls_lands_and_rests_through_the_label_cleaning():
     """After the hand lets go of an item it set down, the item falls for its drop's free-fall
     time (at least a frame), moves on the floor for `landing_frames` (a block slides, a ball
-    rolls) and rests: runs shorter than the noisy label cleaning that the release justifies,
-    kept through it (without the rule the carry runs straight into rest)."""
+    rolls) and rests: runs shorter than the label cleaning that the release justifies, kept
+    through it (without the rule the carry runs straight into rest), on noise-free tracks as
+    on noisy ones."""
     from observe.fluents import finite_runs
     from observe.segment import SegmentConfig, fall_frames
 
     for shape, moving in (("block", Behaviour.sliding), ("ball", Behaviour.rolling)):
-        for seed in range(3):
-            fl = replace(_set_down_fluents(seed), shape=(shape,))
+        for seed, sigma_m in ((0, 0.0), (0, 0.0015), (1, 0.0015), (2, 0.0015)):
+            fl = replace(_set_down_fluents(seed, sigma_m), shape=(shape,))
             end = finite_runs(kinematic_facts(fl).carried[:, 0])[0][1]
             labels = segment_fluents(fl).labels[:, 0]
             assert labels[end - 1] == Behaviour.carried
