@@ -398,10 +398,9 @@ def hold_fit(y: np.ndarray, min_samples: int = 6) -> tuple[int, int] | None:
     a = np.stack([np.ones((len(b1), n)), np.minimum(t - b1[:, None], 0.0),
                   np.maximum(t - b2[:, None], 0.0)], axis=2) * ok[None, :, None]
     yy = np.where(ok, y, 0.0)
-    coef = np.einsum("pij,pj->pi", np.linalg.pinv(np.einsum("pni,pnj->pij", a, a)),
-                     np.einsum("pni,n->pi", a, yy))
-    err = (((np.einsum("pni,pi->pn", a, coef) - yy) * ok) ** 2).sum(axis=1)
-    best = int(np.argmin(err))
+    aty = yy @ a  # (P, 3)
+    coef = (np.linalg.pinv(a.transpose(0, 2, 1) @ a, hermitian=True) @ aty[..., None])[..., 0]
+    best = int(np.argmax((aty * coef).sum(axis=1)))  # least residual: |y|^2 - y'A coef
     return int(b1[best]), int(b2[best])
 
 
