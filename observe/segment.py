@@ -387,21 +387,31 @@ def hold_fit(y: np.ndarray, min_samples: int = 6) -> tuple[int, int] | None:
     """Breakpoints (b1, b2), b1 <= b2, of the continuous piecewise-linear least-squares fit
     to a (T,) series (NaN samples left out) that moves at one rate up to b1, holds still over
     [b1, b2] and moves at another rate from b2; None when fewer than `min_samples` samples
-    are finite. All breakpoint pairs are tried at once through their normal equations."""
+    are finite. All breakpoint pairs are tried at once: the normal equations' sums come from
+    prefix sums (the two rates' columns never overlap), and the fit that explains most of
+    the series (y'A (A'A)^-1 A'y, by the Schur complement of the two rate columns) wins."""
     n = len(y)
     ok = np.isfinite(y)
     if ok.sum() < min_samples or n < 5:
         return None
     t = np.arange(n, dtype=np.float64)
-    b1, b2 = np.triu_indices(n - 4)
-    b1, b2 = b1 + 2, b2 + 2
-    a = np.stack([np.ones((len(b1), n)), np.minimum(t - b1[:, None], 0.0),
-                  np.maximum(t - b2[:, None], 0.0)], axis=2) * ok[None, :, None]
-    yy = np.where(ok, y, 0.0)
-    aty = yy @ a  # (P, 3)
-    coef = (np.linalg.pinv(a.transpose(0, 2, 1) @ a, hermitian=True) @ aty[..., None])[..., 0]
-    best = int(np.argmax((aty * coef).sum(axis=1)))  # least residual: |y|^2 - y'A coef
-    return int(b1[best]), int(b2[best])
+    o, yy = ok.astype(np.float64), np.where(ok, y, 0.0)
+    c0, c1, c2, d0, d1 = (np.concatenate([[0.0], np.cumsum(v)])
+                          for v in (o, o * t, o * t * t, yy, yy * t))
+    b = np.arange(2, n - 2, dtype=np.float64)
+    i = b.astype(np.int64)
+    u1, u2, uy = c1[i] - b * c0[i], c2[i] - 2 * b * c1[i] + b * b * c0[i], d1[i] - b * d0[i]
+    r0, r1, r2, e0, e1 = (v[n] - v[i + 1] for v in (c0, c1, c2, d0, d1))
+    w1, w2, wy = r1 - b * r0, r2 - 2 * b * r1 + b * b * r0, e1 - b * e0
+    gu = np.where(u2 > 1e-9, 1.0 / np.maximum(u2, 1e-9), 0.0)
+    gw = np.where(w2 > 1e-9, 1.0 / np.maximum(w2, 1e-9), 0.0)
+    p, q = np.triu_indices(len(b))
+    rest = c0[n] - u1[p] ** 2 * gu[p] - w1[q] ** 2 * gw[q]
+    left = d0[n] - u1[p] * uy[p] * gu[p] - w1[q] * wy[q] * gw[q]
+    explained = (uy[p] ** 2 * gu[p] + wy[q] ** 2 * gw[q]
+                 + np.where(rest > 1e-9, left**2 / np.maximum(rest, 1e-9), 0.0))
+    best = int(np.argmax(explained))
+    return int(b[p[best]]), int(b[q[best]])
 
 
 def grasp_frame(hand_y_m: np.ndarray, start: int, window_frames: int) -> int:
