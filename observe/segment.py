@@ -431,13 +431,14 @@ def set_down(start: int, end: int, xy_m: np.ndarray, hand_y_m: np.ndarray, windo
     """(hold start, release, lift) of a carry [start, end) that set its item down, or None:
     the hand lowers the item, comes to rest, lets go, pauses and lifts away, so it is let go
     mid-way through the hand's still stretch (`hold_fit` of the hand's measured (T,) height,
-    NaN where unseen, over `window_frames` either side of `end`), as it closes mid-way
-    through the stretch at a grasp; a set-down item stays there (its (T, 2) position
-    `after_frames` past the hand's lift and the carry's end is within `radius_m` of where it
-    was let go), a dropped one falls away. The offset test ends such a carry anywhere between
-    the item's arrival and the hand's lift: the hand covering the item moves its measured
-    position as it settles and leaves, or holds it still."""
-    lo = max(end - window_frames, start + 1)
+    NaN where unseen, from twice `window_frames` before `end` to `window_frames` after), as
+    it closes mid-way through the stretch at a grasp; a set-down item stays there (its (T, 2)
+    position `after_frames` past the hand's lift and the carry's end is within `radius_m` of
+    where it was let go), a dropped one falls away. The offset test ends such a carry
+    anywhere between the item's arrival and the hand's lift (the hand covering the item moves
+    its measured position as it settles and leaves, or holds it still), so the fit reaches
+    back a whole stretch further than ahead, to the descent."""
+    lo = max(end - 2 * window_frames, start + 1)
     fit = hold_fit(hand_y_m[lo : end + window_frames])
     if fit is None:
         return None

@@ -252,11 +252,16 @@ def test_a_noisy_item_set_down_is_let_go_mid_way_through_the_hands_pause():
     fl = _set_down_fluents(0)
     hand_y = fl.agent_xy_m[:, 1]
     start, release, lift = set_down(30, 92, fl.raw_xy_m[:, 0], hand_y, 20, 5, 0.02)
-    assert abs(start - 80) <= 2 and abs(release - 87) <= 1 and 95 <= lift <= 99  # eases in
+    assert abs(start - 80) <= 2 and abs(release - 87) <= 2 and 95 <= lift <= 99  # eases in
     # an item that falls away once the hand stops was dropped, not set down
     dropped = fl.raw_xy_m[:, 0].copy()
     dropped[90:, 1] -= 0.3
     assert set_down(30, 92, dropped, hand_y, 20, 5, 0.02) is None
+    # a long pause (descent ends at 80, lift at 105) with the carry ended at the lift: the
+    # fit still reaches back to the descent
+    u = np.arange(140)
+    long_y = np.where(u < 80, 1.0 + 0.02 * (80 - u), np.where(u < 105, 1.0, 1.0 + 0.02 * (u - 105)))
+    assert set_down(10, 104, np.zeros((140, 2)), long_y, 20, 5, 0.02) == (80, 92, 105)
     # a hand not seen enough to fit finds nothing
     assert set_down(30, 92, fl.raw_xy_m[:, 0], np.full(140, np.nan), 20, 5, 0.02) is None
 
