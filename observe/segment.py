@@ -16,9 +16,12 @@ kinematics alone, and labels every frame with the same `label_of`:
   hand last came to rest before lifting (a grasp needs a still hand). On noisy tracks the
   grasp is the middle of the hand's still stretch between its descent and its lift (the
   hand settles, closes, pauses and lifts), the item rests until the grasp, and the run ends
-  at the release a two-regime fit finds (held by the hand, then in free flight), or, for an
-  item set down (still where the hand left it), where it came to rest; it rests from there
-  while the hand leaves.
+  at the release a two-regime fit finds (held by the hand, then in free flight). On every
+  track a carry that set its item down (still where the hand left it) ends mid-way through
+  the hand's still stretch before it lifts away (it lowers, settles, lets go, pauses and
+  lifts: under the hand the offset test cannot see the release); from there the item falls
+  for the free-fall time of its drop (`fall_frames`), moves on the floor for
+  `landing_frames` (a ball rolls, a block slides) and rests while the hand leaves.
 - pushed: the object touches the pusher's known body outline.
 - falling / bouncing: the truth's state machine (bouncing from an impact until the object has
   been in contact with |vy| < `SETTLE_VY_MPS` for `SETTLE_FRAMES`, on noisy tracks
@@ -30,7 +33,8 @@ kinematics alone, and labels every frame with the same `label_of`:
 - speed and spin for resting / rolling / sliding: the smaller of the backward and forward
   steps (a one-frame jump is not motion), median-filtered.
 
-Labels are cleaned (runs shorter than `min_segment_frames` merge into their neighbour) and cut
+Labels are cleaned (runs shorter than `min_segment_frames` merge into their neighbour, but for
+a set-down's fall and landing, which the release justifies) and cut
 into segments; a state (feature values) sits at each change point, so n behaviours give n + 1
 states.
 """
@@ -99,6 +103,7 @@ class SegmentConfig:
     grasp_window_frames: int = 20
     impact_half_frames: int = 10
     bin_settled_frames: int = 15
+    landing_frames: int = 2
 
     FIELDS: ClassVar[Rules] = {
         "gravity_mps2": Rule(0.0, 50.0, "m/s^2", open_lo=True),
@@ -130,16 +135,19 @@ class SegmentConfig:
                                     "for the release"),
         "noisy_settle_extra_frames": Rule(0, 1000, doc="frames a noisy track must be calm beyond "
                                           "the truth's settling frames to end a bounce"),
-        "set_down_frames": Rule(1, 10_000, doc="a noisy item still this many frames past a "
-                                "carry's end was set down where it came to rest"),
+        "set_down_frames": Rule(1, 10_000, doc="an item still this many frames past a "
+                                "carry's end and the hand's lift was set down"),
         "grasp_window_frames": Rule(3, 1000, doc="frames either side of a noisy carry's "
-                                    "start searched for the hand's still stretch"),
+                                    "start (and end) searched for the hand's still stretch"),
         "impact_half_frames": Rule(2, 100, doc="frames either side of a break that a noisy "
                                    "track's two-parabola impact fit reads"),
         "bin_settled_frames": Rule(1, 10_000, doc="a noisy item this many frames inside a "
                                    "bin's pit takes no new impact"),
+        "landing_frames": Rule(0, 1000, doc="frames an item set down moves on the floor "
+                               "after its fall before it rests"),
         "grasp_rest_radius_m": Rule(0.0, 1.0, "m", doc="a noisy item this close to where it "
-                                    "is grasped rests until the grasp"),
+                                    "is grasped rests until the grasp; an item set down "
+                                    "stays this close to where it was let go"),
     }
 
     def validate(self) -> SegmentConfig:
@@ -195,6 +203,7 @@ class FactArrays:
     bouncing: np.ndarray
     in_bin: np.ndarray
     bin_index: np.ndarray
+    set_down: np.ndarray  # a set-down item's fall and landing, kept through label cleaning
     position_noise_m: float = 0.0  # the noisiest denoised track's (0: none was noisy)
 
 
@@ -378,22 +387,31 @@ def hold_fit(y: np.ndarray, min_samples: int = 6) -> tuple[int, int] | None:
     """Breakpoints (b1, b2), b1 <= b2, of the continuous piecewise-linear least-squares fit
     to a (T,) series (NaN samples left out) that moves at one rate up to b1, holds still over
     [b1, b2] and moves at another rate from b2; None when fewer than `min_samples` samples
-    are finite. All breakpoint pairs are tried at once through their normal equations."""
+    are finite. All breakpoint pairs are tried at once: the normal equations' sums come from
+    prefix sums (the two rates' columns never overlap), and the fit that explains most of
+    the series (y'A (A'A)^-1 A'y, by the Schur complement of the two rate columns) wins."""
     n = len(y)
     ok = np.isfinite(y)
     if ok.sum() < min_samples or n < 5:
         return None
     t = np.arange(n, dtype=np.float64)
-    b1, b2 = np.triu_indices(n - 4)
-    b1, b2 = b1 + 2, b2 + 2
-    a = np.stack([np.ones((len(b1), n)), np.minimum(t - b1[:, None], 0.0),
-                  np.maximum(t - b2[:, None], 0.0)], axis=2) * ok[None, :, None]
-    yy = np.where(ok, y, 0.0)
-    coef = np.einsum("pij,pj->pi", np.linalg.pinv(np.einsum("pni,pnj->pij", a, a)),
-                     np.einsum("pni,n->pi", a, yy))
-    err = (((np.einsum("pni,pi->pn", a, coef) - yy) * ok) ** 2).sum(axis=1)
-    best = int(np.argmin(err))
-    return int(b1[best]), int(b2[best])
+    o, yy = ok.astype(np.float64), np.where(ok, y, 0.0)
+    c0, c1, c2, d0, d1 = (np.concatenate([[0.0], np.cumsum(v)])
+                          for v in (o, o * t, o * t * t, yy, yy * t))
+    b = np.arange(2, n - 2, dtype=np.float64)
+    i = b.astype(np.int64)
+    u1, u2, uy = c1[i] - b * c0[i], c2[i] - 2 * b * c1[i] + b * b * c0[i], d1[i] - b * d0[i]
+    r0, r1, r2, e0, e1 = (v[n] - v[i + 1] for v in (c0, c1, c2, d0, d1))
+    w1, w2, wy = r1 - b * r0, r2 - 2 * b * r1 + b * b * r0, e1 - b * e0
+    gu = np.where(u2 > 1e-9, 1.0 / np.maximum(u2, 1e-9), 0.0)
+    gw = np.where(w2 > 1e-9, 1.0 / np.maximum(w2, 1e-9), 0.0)
+    p, q = np.triu_indices(len(b))
+    rest = c0[n] - u1[p] ** 2 * gu[p] - w1[q] ** 2 * gw[q]
+    left = d0[n] - u1[p] * uy[p] * gu[p] - w1[q] * wy[q] * gw[q]
+    explained = (uy[p] ** 2 * gu[p] + wy[q] ** 2 * gw[q]
+                 + np.where(rest > 1e-9, left**2 / np.maximum(rest, 1e-9), 0.0))
+    best = int(np.argmax(explained))
+    return int(b[p[best]]), int(b[q[best]])
 
 
 def grasp_frame(hand_y_m: np.ndarray, start: int, window_frames: int) -> int:
@@ -408,21 +426,45 @@ def grasp_frame(hand_y_m: np.ndarray, start: int, window_frames: int) -> int:
     return start if fit is None else lo + (fit[0] + fit[1]) // 2
 
 
-def set_down(start: int, end: int, rests: list[tuple[int, int]], xy_m: np.ndarray,
-             after_frames: int, radius_m: float) -> int:
-    """The end of a carry [start, end) on a noisy track where the item was set down: the
-    start of the last rest run (`rest_runs`, half-open) that begins inside the carry, when
-    the item's (T, 2) position `after_frames` past the end is within `radius_m` of where it
-    came to rest (it stayed where the hand left it; a dropped item falls away at once);
-    `end` when there is none. The hand lets go as it stops, while the offset test holds the
-    carry until the hand moves off."""
-    inside = [a for a, _ in rests if start < a < end]
-    if not inside:
-        return end
-    after = min(end + after_frames, len(xy_m) - 1)
-    if np.linalg.norm(xy_m[after] - xy_m[inside[-1]]) < radius_m:
-        return inside[-1]
-    return end
+def set_down(start: int, end: int, xy_m: np.ndarray, hand_y_m: np.ndarray, window_frames: int,
+             after_frames: int, radius_m: float) -> tuple[int, int, int] | None:
+    """(hold start, release, lift) of a carry [start, end) that set its item down, or None:
+    the hand lowers the item, comes to rest, lets go, pauses and lifts away, so it is let go
+    mid-way through the hand's still stretch (`hold_fit` of the hand's measured (T,) height,
+    NaN where unseen, from twice `window_frames` before `end` to `window_frames` after), as
+    it closes mid-way through the stretch at a grasp; a set-down item stays there (its (T, 2)
+    position `after_frames` past the hand's lift and the carry's end is within `radius_m` of
+    where it was let go), a dropped one falls away. The offset test ends such a carry
+    anywhere between the item's arrival and the hand's lift (the hand covering the item moves
+    its measured position as it settles and leaves, or holds it still), so the fit reaches
+    back a whole stretch further than ahead, to the descent."""
+    lo = max(end - 2 * window_frames, start + 1)
+    fit = hold_fit(hand_y_m[lo : end + window_frames])
+    if fit is None:
+        return None
+    release, lift = lo + (fit[0] + fit[1]) // 2, lo + fit[1]
+    after = min(max(lift, end) + after_frames, len(xy_m) - 1)
+    if release >= len(xy_m) or np.linalg.norm(xy_m[after] - xy_m[release]) >= radius_m:
+        return None
+    return lo + fit[0], release, lift
+
+
+def fall_frames(item_y_m: np.ndarray, hand_y_m: np.ndarray, start: int, hold: tuple[int, int, int],
+                after_frames: int, gravity_mps2: float, dt: float) -> int:
+    """Frames a set-down item falls after its release (at least one, the truth's shortest
+    fall): the free-fall time sqrt(2 h / g) of its drop h from where the hand held it (the
+    hand's height over its still stretch plus the item's median offset from the hand over
+    the carry [start, release): the hand covers the item alike all along) to where it rests
+    after the hand's lift (the median over `after_frames` from `after_frames` past it).
+    `hold` is `set_down`'s; measured (T,) heights, NaN where unseen."""
+    h0, release, lift = hold
+    rest = item_y_m[lift + after_frames : lift + 2 * after_frames]
+    offset = item_y_m[start:release] - hand_y_m[start:release]
+    held = hand_y_m[h0:release]
+    if not (np.isfinite(rest).any() and np.isfinite(offset).any() and np.isfinite(held).any()):
+        return 1
+    drop = float(np.nanmedian(held) + np.nanmedian(offset) - np.nanmedian(rest))
+    return max(1, round(np.sqrt(2.0 * max(drop, 0.0) / gravity_mps2) / dt))
 
 
 def _merge_close(runs: list[tuple[int, int]], gap_frames: int) -> list[tuple[int, int]]:
@@ -437,16 +479,17 @@ def _merge_close(runs: list[tuple[int, int]], gap_frames: int) -> list[tuple[int
 
 
 def _carried(p: np.ndarray, fl: Fluents, cfg: SegmentConfig, hand: np.ndarray,
-             noisy: bool = False, rests: dict[int, list[tuple[int, int]]] | None = None
-             ) -> np.ndarray:
+             noisy: bool = False) -> tuple[np.ndarray, list[tuple[int, int, int]]]:
     """(T, K) runs where the hand-object offset holds still within reach and the hand travels
     (`hand`: the agent's positions, (T, 2) m); on `noisy` tracks runs less than
     `release_look_frames` apart are one carry, and each ends where the measured positions
-    show the flight begin (`release_onset`)."""
+    show the flight begin (`release_onset`) or the hand let go of an item it set down
+    (`set_down`); and those set-downs as (track, release, `fall_frames`)."""
     t_n, k_n = p.shape[:2]
     out = np.zeros((t_n, k_n), dtype=bool)
+    put_down: list[tuple[int, int, int]] = []
     if fl.agent != "hand" or not np.isfinite(hand).any():
-        return out
+        return out, put_down
     seen = np.isfinite(hand).all(axis=1)
     hand = _fill_nan(hand)
     offset = p - hand[:, None, :]
@@ -475,10 +518,17 @@ def _carried(p: np.ndarray, fl: Fluents, cfg: SegmentConfig, hand: np.ndarray,
                     b = max(start + 1, release_onset(fl.raw_xy_m[:, k], hand, b,
                                                      cfg.gravity_mps2, fl.frame_period_s,
                                                      cfg.release_look_frames))
-                    b = set_down(start, b, (rests or {}).get(k, []), p[:, k],
-                                 cfg.set_down_frames, cfg.grasp_rest_radius_m)
+                if b < t_n:
+                    put = set_down(start, b, p[:, k], fl.agent_xy_m[:, 1],
+                                   cfg.grasp_window_frames, cfg.set_down_frames,
+                                   cfg.grasp_rest_radius_m)
+                    if put is not None:
+                        b = put[1]
+                        put_down.append((k, b, fall_frames(
+                            fl.raw_xy_m[:, k, 1], fl.agent_xy_m[:, 1], start, put,
+                            cfg.set_down_frames, cfg.gravity_mps2, fl.frame_period_s)))
                 out[start:b, k] = True
-    return out
+    return out, put_down
 
 
 def _before_grasp(p: np.ndarray, carried: np.ndarray, radius_m: float) -> np.ndarray:
@@ -647,7 +697,7 @@ def kinematic_facts(fl: Fluents, config: SegmentConfig | None = None) -> FactArr
         own[:, noisy] = kink_impacts(fl.raw_xy_m[:, noisy], dt, cfg.impact_half_frames,
                                      cfg.kink_mps) & ~_settled_in_bin(fl, p[:, noisy],
                                                                      cfg.bin_settled_frames)
-    carried = _carried(p, fl, cfg, agent, noisy=noise_m > 0, rests=rests)
+    carried, put_down = _carried(p, fl, cfg, agent, noisy=noise_m > 0)
     near_clipped = binary_dilation(fl.partial, np.ones((5, 1), dtype=bool))
     own &= ~carried & ~near_clipped
     impact = own
@@ -677,6 +727,17 @@ def kinematic_facts(fl: Fluents, config: SegmentConfig | None = None) -> FactArr
         state &= ~(carried[t] | (calm_run >= settle_frames))
         bouncing[t] = state
     falling = ~contact & ~bouncing & ~carried & (speed > REST_SPEED_MPS)
+    # A set-down item falls from the release, lands with the speed its fall gave it and moves
+    # on the floor for `landing_frames` (rolling or sliding by its shape) before it rests.
+    fall, landing = np.zeros_like(carried), np.zeros_like(carried)
+    for k, release, n_fall in put_down:
+        fall[release : release + n_fall, k] = True
+        landing[release + n_fall : release + n_fall + cfg.landing_frames, k] = True
+        speed[landing[:, k], k] = cfg.gravity_mps2 * n_fall * dt
+    falling = (falling | fall) & ~landing
+    bouncing &= ~(fall | landing)
+    slip = np.where(landing, 0.0, slip)
+    omega = np.where(landing, 0.0, omega)
     return FactArrays(
         speed_mps=speed,
         omega_radps=omega,
@@ -689,6 +750,7 @@ def kinematic_facts(fl: Fluents, config: SegmentConfig | None = None) -> FactArr
         bouncing=bouncing,
         in_bin=bins >= 0,
         bin_index=bins,
+        set_down=fall | landing,
         position_noise_m=noise_m,
     )
 
@@ -716,8 +778,10 @@ def label_frames(fl: Fluents, facts: FactArrays) -> np.ndarray:
     return labels
 
 
-def clean_labels(labels: np.ndarray, min_frames: int) -> np.ndarray:
-    """Merge runs shorter than `min_frames` into the preceding run (the first into the next)."""
+def clean_labels(labels: np.ndarray, min_frames: int, keep: np.ndarray | None = None
+                 ) -> np.ndarray:
+    """Merge runs shorter than `min_frames` into the preceding run (the first into the next),
+    except runs with a frame of the (T, K) `keep` mask."""
     out = labels.copy()
     if min_frames <= 1:
         return out
@@ -729,7 +793,8 @@ def clean_labels(labels: np.ndarray, min_frames: int) -> np.ndarray:
             starts = np.flatnonzero(np.diff(col, prepend=col[0] - 1))
             ends = np.append(starts[1:], len(col))
             for a, b in zip(starts, ends, strict=True):
-                if b - a < min_frames and len(starts) > 1:
+                if b - a < min_frames and len(starts) > 1 and not (
+                        keep is not None and keep[a:b, k].any()):
                     col[a:b] = col[a - 1] if a > 0 else col[b]
                     changed = True
                     break
@@ -781,7 +846,7 @@ def segment_fluents(fl: Fluents, config: SegmentConfig | None = None) -> Segment
     facts = kinematic_facts(fl, cfg)
     min_frames = cfg.min_segment_frames if facts.position_noise_m == 0 else max(
         cfg.min_segment_frames, cfg.noisy_min_segment_frames)
-    labels = clean_labels(label_frames(fl, facts), min_frames)
+    labels = clean_labels(label_frames(fl, facts), min_frames, facts.set_down)
     labels = _unobserved_to_nearest(labels, fl.observed)
     segs = segments_from_labels(labels, fl.track_ids)
     states, frames = [], []
