@@ -444,7 +444,7 @@ def set_down(start: int, end: int, xy_m: np.ndarray, hand_y_m: np.ndarray, windo
         return None
     release, lift = lo + (fit[0] + fit[1]) // 2, lo + fit[1]
     after = min(max(lift, end) + after_frames, len(xy_m) - 1)
-    if release >= len(xy_m) or np.linalg.norm(xy_m[after] - xy_m[release]) >= radius_m:
+    if np.linalg.norm(xy_m[after] - xy_m[release]) >= radius_m:
         return None
     return lo + fit[0], release, lift
 
