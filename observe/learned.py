@@ -21,10 +21,12 @@ from __future__ import annotations
 
 import itertools
 import math
+import mmap
+import multiprocessing as mp
 import os
-from collections import deque
+import signal
+import traceback
 from collections.abc import Iterator
-from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import closing
 from dataclasses import asdict, dataclass
 from importlib import resources
@@ -405,20 +407,20 @@ def detect_learned(net: SegmenterNet, frames: np.ndarray, camera: CameraModel,
                    batch: int = BATCH_FRAMES
                    ) -> tuple[tuple[BinObservation, ...], tuple[FrameDetections, ...]]:
     """Bins and per-frame detections of (T, H, W, 3) frames through the segmenter, the hand
-    added by background subtraction where the network missed it (`HandSearch`): the network
-    classifies batches of `batch` frames (`_classified_batches`) while this thread reads the
-    canonical renderings of the batches already classified and, once a hand has been seen,
-    searches the frames without one."""
+    added by background subtraction where the network missed it (`HandSearch`): batches of
+    `batch` frames are classified and rendered as canonical codes (`_code_batches`, here and,
+    on two cores, in a helper process too) while this process reads them in order and, once a
+    hand has been seen, searches the frames without one."""
     out: list[FrameDetections] = []
     hands = HandSearch(frames)
     hand_seen = False
-    with closing(_classified_batches(net, frames, batch, usable_cores() >= 2)) as batches:
-        for a, seen in batches:
+    with closing(_code_batches(net, frames, batch, _helper_possible())) as batches:
+        for a, first_classes, codes in batches:
             if a == 0:
-                bins = bins_from_classes(seen.classes[0], frames[:15], camera)
-                read = _canonical_reader(seen, frames[0])
-            for k in range(len(seen.classes)):
-                dets = read(seen, k, frames[a + k])
+                bins = bins_from_classes(first_classes, frames[:15], camera)
+                read = _code_reader(codes[0])
+            for k, code in enumerate(codes):
+                dets = read(code)
                 out.append(dets)
                 if dets.agent is None:
                     if hand_seen:
@@ -428,42 +430,134 @@ def detect_learned(net: SegmenterNet, frames: np.ndarray, camera: CameraModel,
     return bins, hands.fill(tuple(out))
 
 
-def _classified_batches(net: SegmenterNet, frames: np.ndarray, batch: int,
-                        second_thread: bool) -> Iterator[tuple[int, Classified]]:
-    """(first frame, reading) of each batch of `batch` frames, in order. With
-    `second_thread` the network runs up to `AHEAD_BATCHES` batches ahead on a thread of its
-    own, so it and the caller's work share two cores (torch and OpenCV release the GIL); else
-    in turn with the caller. Torch runs on one thread either way (`INFERENCE_THREADS`; the
-    caller's setting is restored). The batches are the same either way, and so are the
-    outputs."""
-    with torch.inference_mode():
-        stem = _raw_stem(net)
-    starts = iter(range(0, len(frames), batch))
-    if not second_thread:
-        threads = torch.get_num_threads()
-        torch.set_num_threads(INFERENCE_THREADS)
-        try:
-            for a in starts:
-                yield a, _classify_batch(net, stem, frames[a : a + batch])
-        finally:
-            torch.set_num_threads(threads)
-        return
-    pool = ThreadPoolExecutor(1, initializer=torch.set_num_threads,
-                              initargs=(INFERENCE_THREADS,))
+def _helper_possible() -> bool:
+    """Whether a helper process can share the work: two cores or more, and a process that
+    may fork children (not a daemonic worker, and an OS that forks)."""
+    return (usable_cores() >= 2 and not mp.current_process().daemon
+            and "fork" in mp.get_all_start_methods())
 
-    def submit(a: int) -> tuple[int, Future]:
-        return a, pool.submit(_classify_batch, net, stem, frames[a : a + batch])
 
+def _batch_codes(net: SegmenterNet, stem: tuple[torch.Tensor, torch.Tensor],
+                 frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One batch's first classes (half resolution) and canonical codes (B, H, W)."""
+    seen = _classify_batch(net, stem, frames)
+    return seen.classes[0], np.stack([canonical_codes(seen, k, f)
+                                      for k, f in enumerate(frames)])
+
+
+def _code_batches(net: SegmenterNet, frames: np.ndarray, batch: int, helper: bool
+                  ) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+    """(first frame, its classes, canonical codes) of each batch of `batch` frames, in order.
+    With `helper` a forked process shares the batches: this one hands it up to
+    `AHEAD_BATCHES` of them (each into a slot of memory both share) and takes the next one
+    itself whenever the one it needs is not ready; else all are done here. Torch runs on one
+    thread either way (`INFERENCE_THREADS`; the caller's setting is restored). A batch's
+    codes are the same whoever makes them, and so are the outputs."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(INFERENCE_THREADS)
     try:
-        pending = deque(submit(a) for a in itertools.islice(starts, AHEAD_BATCHES))
-        while pending:
-            a, future = pending.popleft()
-            following = next(starts, None)
-            if following is not None:
-                pending.append(submit(following))
-            yield a, future.result()
+        with torch.inference_mode():
+            stem = _raw_stem(net)
+        starts = range(0, len(frames), batch)
+        if not helper or len(starts) < 2:
+            for a in starts:
+                yield a, *_batch_codes(net, stem, frames[a : a + batch])
+            return
+        yield from _shared_code_batches(net, stem, frames, batch)
     finally:
-        pool.shutdown(cancel_futures=True)
+        torch.set_num_threads(threads)
+
+
+def _shared_code_batches(net: SegmenterNet, stem: tuple[torch.Tensor, torch.Tensor],
+                         frames: np.ndarray, batch: int
+                         ) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+    """`_code_batches` with a forked helper process (see there). Jobs go to the helper as
+    (batch index, slot) over a pipe and come back the same way once its codes are in the
+    slot; the codes are copied out and the slot handed out again at once."""
+    n = -(-len(frames) // batch)
+    h, w = frames.shape[1:3]
+    slots = min(AHEAD_BATCHES, n)
+    shared = mmap.mmap(-1, slots * batch * h * w)  # anonymous and shared with the child
+    slot_codes = np.frombuffer(shared, np.uint8).reshape(slots, batch, h, w)
+    ctx = mp.get_context("fork")
+    here, there = ctx.Pipe()
+    helper = ctx.Process(target=_helper_main, args=(net, stem, frames, batch, slot_codes,
+                                                    there, here), daemon=True)
+    helper.start()
+    there.close()
+    try:
+        given = 1  # batch 0 is made here, first: the bins and the reader come from it
+        for slot in range(slots):
+            if given < n:
+                _give(here, (given, slot))
+                given += 1
+        ready = {0: _batch_codes(net, stem, frames[:batch])}
+        for i in range(n):
+            while i not in ready:
+                if given < n and not here.poll():
+                    ready[given] = _batch_codes(net, stem,
+                                                frames[given * batch : (given + 1) * batch])
+                    given += 1
+                    continue
+                j, slot, first_classes = _received(here)
+                ready[j] = first_classes, slot_codes[slot, : min(batch, len(frames) - j * batch)
+                                                     ].copy()
+                if given < n:
+                    _give(here, (given, slot))
+                    given += 1
+            yield i * batch, *ready.pop(i)
+        _give(here, None)
+        helper.join()
+    finally:
+        if helper.is_alive():
+            helper.kill()
+            helper.join()
+        here.close()
+
+
+HELPER_DIED = ("the segmenter's helper process died before it finished (killed, or out of "
+               "memory?); run again, or on one core (`taskset -c 0`)")
+
+
+def _give(conn, job: tuple[int, int] | None) -> None:
+    """Hand the helper a job (or None: stop)."""
+    try:
+        conn.send(job)
+    except OSError:
+        raise RuntimeError(HELPER_DIED) from None
+
+
+def _received(conn) -> tuple[int, int, np.ndarray]:
+    """The helper's next finished job; its failure raised here."""
+    try:
+        message = conn.recv()
+    except (EOFError, OSError):
+        raise RuntimeError(HELPER_DIED) from None
+    if isinstance(message, str):
+        raise RuntimeError(f"the segmenter's helper process failed:\n{message}")
+    return message
+
+
+def _helper_main(net: SegmenterNet, stem: tuple[torch.Tensor, torch.Tensor],
+                 frames: np.ndarray, batch: int, slot_codes: np.ndarray, conn, parent_end
+                 ) -> None:
+    """The helper process: for each job (batch index, slot) until None, the batch's codes into
+    the slot, then (index, slot, first classes) back; a failure goes back as its traceback.
+    It closes its copy of the parent's end of the pipe, so that it sees the end of input
+    should the parent die, and leaves Ctrl-C to the parent (which stops it)."""
+    parent_end.close()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        torch.set_num_threads(INFERENCE_THREADS)
+        while (job := conn.recv()) is not None:
+            j, slot = job
+            first_classes, codes = _batch_codes(net, stem, frames[j * batch : (j + 1) * batch])
+            slot_codes[slot, : len(codes)] = codes
+            conn.send((j, slot, first_classes))
+    except EOFError:  # the reader stopped early
+        pass
+    except BaseException:
+        conn.send(traceback.format_exc())
 
 
 def _half(planes: torch.Tensor, h: int, w: int) -> np.ndarray:
@@ -546,7 +640,11 @@ def _one_agent(classes: np.ndarray) -> np.ndarray:
 
 def canonical(seen: Classified, t: int, frame: np.ndarray) -> np.ndarray:
     """Frame t's reading -> the full-size canonical rendering (RGB) of `canonical_codes`."""
-    code = canonical_codes(seen, t, frame)
+    return _code_rgb(canonical_codes(seen, t, frame))
+
+
+def _code_rgb(code: np.ndarray) -> np.ndarray:
+    """Codes (H, W) -> the RGB rendering they stand for."""
     return cv2.LUT(cv2.merge([code, code, code]), CODE_RGB.reshape(256, 1, 3))
 
 
@@ -575,16 +673,15 @@ def canonical_codes(seen: Classified, t: int, frame: np.ndarray) -> np.ndarray:
     return code
 
 
-def _canonical_reader(seen: Classified, frame: np.ndarray):
-    """A function (reading, t, frame) -> the detections on frame t's canonical rendering, for
-    an episode whose first reading and frame are given. Renderings are clean, so the detector
-    reads their codes directly (`CodeDetector`); should the first look noisy to the detector,
-    which would median-filter it, it reads the RGB renderings instead."""
-    if is_noisy(canonical(seen, 0, frame)):
+def _code_reader(first: np.ndarray):
+    """A function (codes of a frame) -> its detections, for an episode whose first frame's
+    codes are `first`. Renderings are clean, so the detector reads their codes directly
+    (`CodeDetector`); should the first look noisy to the detector, which would median-filter
+    it, it reads the RGB renderings instead."""
+    if is_noisy(_code_rgb(first)):
         rgb = IncrementalDetector()
-        return lambda s, t, f: rgb.detect(canonical(s, t, f))
-    codes = CodeDetector(CODE_RGB)
-    return lambda s, t, f: codes.detect(canonical_codes(s, t, f))
+        return lambda code: rgb.detect(_code_rgb(code))
+    return CodeDetector(CODE_RGB).detect
 
 
 STILL_PX = 3.0  # a track whose points all lie this close to their median never moved

@@ -142,53 +142,77 @@ def test_the_detector_reads_the_codes_as_it_reads_the_rgb_rendering(hard_data):
         CodeDetector(CODE_RGB).detect(frames[0])
 
 
-def test_the_network_thread_changes_no_detection(hard_data, monkeypatch):
-    """The network runs batches ahead on a second thread (on one core, in turn) and the hand
-    is searched for as detections come: the bins and detections equal those of classifying
+def test_the_helper_process_changes_no_detection(hard_data, monkeypatch):
+    """On two cores a forked helper process makes most batches' codes and the hand is
+    searched for as detections come: the bins and detections equal those of classifying
     every frame first, reading them after and filling in the hand last, for any batch size
-    (more batches than the network may run ahead); torch's thread count is the caller's
-    after."""
+    (more batches than the helper is handed at once), and on one core; torch's thread count
+    is the caller's after."""
     import observe.learned
 
     _, episode, _ = hard_data
     frames, camera = episode.frames, episode.camera
     net = load_weights(None, 400, 250)
     threads = torch.get_num_threads()
-    for cores, batch in ((2, 8), (2, 3), (1, 8)):
+    made_here: list[int] = []
+    batch_codes = observe.learned._batch_codes
+
+    def counted(net, stem, batch_frames):
+        made_here.append(len(batch_frames))  # the helper's calls count in its own memory
+        return batch_codes(net, stem, batch_frames)
+
+    monkeypatch.setattr(observe.learned, "_batch_codes", counted)
+    for cores, batch in ((2, 2), (2, 3), (1, 8)):
         monkeypatch.setattr(observe.learned, "usable_cores", lambda n=cores: n)
         seen = classify(net, frames, batch)
         read_codes = CodeDetector(CODE_RGB)
         one = HandSearch(frames).fill(tuple(read_codes.detect(canonical_codes(seen, t, f))
                                             for t, f in enumerate(frames)))
+        made_here.clear()
         bins, dets = detect_learned(net, frames, camera, batch)
         assert bins == bins_from_classes(seen.classes[0], frames[:15], camera)
         assert _same_detections(dets, one)
         assert torch.get_num_threads() == threads
+        assert (sum(made_here) < len(frames)) == (cores == 2)
+    assert len(frames) > (AHEAD_BATCHES + 1) * 2
 
 
-def test_the_network_runs_a_bounded_number_of_batches_ahead(monkeypatch):
-    """The network thread classifies at most `AHEAD_BATCHES` batches beyond those the caller
-    has taken, however slow the caller: the readings waiting for it stay bounded."""
-    import time
+def test_a_failing_or_dying_helper_is_reported_and_none_is_left(hard_data, monkeypatch):
+    """An exception in the helper process comes back as an error naming it; a helper that
+    dies says so; a reader that stops early leaves no helper running."""
+    import multiprocessing
+    import os
 
     import observe.learned
 
-    done: list[int] = []
-
-    def classify_batch(net, stem, frames):
-        done.append(len(done))
-        return len(done)
-
-    monkeypatch.setattr(observe.learned, "_classify_batch", classify_batch)
+    _, episode, _ = hard_data
+    frames, camera = episode.frames, episode.camera
     net = load_weights(None, 400, 250)
-    frames = np.zeros((4 * 40, 4, 4, 3), np.uint8)
-    taken = 0
-    for a, seen in observe.learned._classified_batches(net, frames, 4, second_thread=True):
-        assert a == 4 * taken and seen == taken + 1
-        taken += 1
-        time.sleep(0.005)  # a slow caller: the thread would run to the end if unbounded
-        assert len(done) <= taken + AHEAD_BATCHES
-    assert taken == len(done) == 40
+    monkeypatch.setattr(observe.learned, "usable_cores", lambda: 2)
+    here = os.getpid()
+    batch_codes = observe.learned._batch_codes
+
+    def failing(how):
+        def make(net, stem, batch_frames):
+            if os.getpid() != here:
+                if how == "raise":
+                    raise ValueError("a batch the helper cannot make")
+                os._exit(3)
+            return batch_codes(net, stem, batch_frames)
+        return make
+
+    monkeypatch.setattr(observe.learned, "_batch_codes", failing("raise"))
+    with pytest.raises(RuntimeError, match="helper process failed(.|\\n)*ValueError: a batch"):
+        detect_learned(net, frames, camera, 4)
+    monkeypatch.setattr(observe.learned, "_batch_codes", failing("die"))
+    with pytest.raises(RuntimeError, match="helper process died"):
+        detect_learned(net, frames, camera, 4)
+    assert multiprocessing.active_children() == []
+    monkeypatch.setattr(observe.learned, "_batch_codes", batch_codes)
+    batches = observe.learned._code_batches(net, frames, 4, helper=True)
+    assert next(batches)[0] == 0 and len(multiprocessing.active_children()) == 1
+    batches.close()
+    assert multiprocessing.active_children() == []
 
 
 def test_bad_weights_on_the_command_line(tmp_path: Path, capsys):
