@@ -170,11 +170,16 @@ def split_blob(blob: Blob, seeds: Sequence[ShapeSeed]) -> list[Detection]:
     phi = np.array([0.0 if not math.isfinite(s.angle_rad) else -s.angle_rad for s in seeds])
     block = np.array([s.shape == "block" for s in seeds])
     owner = np.zeros(len(x), np.intp)
+    sd = np.empty((len(x), len(seeds)))
     for _ in range(SPLIT_ITERATIONS):
-        dx, dy = x[:, None] - cx[None], y[:, None] - cy[None]
-        c, s_ = np.cos(phi)[None], np.sin(phi)[None]
-        cheb = np.maximum(np.abs(dx * c + dy * s_), np.abs(dy * c - dx * s_))
-        sd = np.where(block[None], cheb, np.hypot(dx, dy)) - half[None]
+        for k in range(len(seeds)):  # each shape's own distance only
+            dx, dy = x - cx[k], y - cy[k]
+            if block[k]:
+                c, s_ = math.cos(phi[k]), math.sin(phi[k])
+                np.maximum(np.abs(dx * c + dy * s_), np.abs(dy * c - dx * s_), out=sd[:, k])
+            else:
+                np.hypot(dx, dy, out=sd[:, k])
+            sd[:, k] -= half[k]
         new_owner = np.argmin(sd, axis=1)
         if np.array_equal(new_owner, owner):
             break

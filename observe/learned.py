@@ -350,7 +350,9 @@ def _quarter_logits(net: SegmenterNet, stem: tuple[torch.Tensor, torch.Tensor],
                     frames: np.ndarray) -> torch.Tensor:
     """(B, H, W, 3) uint8 -> the head's output as (B, K, 2, 2, H/4, W/4) logits, contiguous
     class planes (sub-pixel (i, j) of quarter-resolution cell (y, x) is half-resolution pixel
-    (2y + i, 2x + j)); bottom and right edges repeated up to multiples of 4."""
+    (2y + i, 2x + j)); bottom and right edges repeated up to multiples of 4. The 1x1 head is
+    a batched matrix product straight into class planes: the same numbers as the convolution
+    here, in half the time of its channels-last output made contiguous."""
     h, w = frames.shape[1:3]
     pad_h, pad_w = -h % 4, -w % 4
     if pad_h or pad_w:
@@ -359,8 +361,10 @@ def _quarter_logits(net: SegmenterNet, stem: tuple[torch.Tensor, torch.Tensor],
     f = F.conv2d(x, stem[0], stem[1], stride=4).relu_()
     for conv in net.body:
         f = conv(f).add_(f).relu_()
-    out = net.head(f).contiguous()
-    b, _, qh, qw = out.shape
+    b, c, qh, qw = f.shape
+    pixels = f.permute(0, 2, 3, 1).reshape(b, qh * qw, c)  # a view of channels-last memory
+    weight = net.head.weight.reshape(1, -1, c).expand(b, -1, -1)
+    out = torch.baddbmm(net.head.bias.view(1, -1, 1), weight, pixels.transpose(1, 2))
     return out.view(b, len(CLASSES), 2, 2, qh, qw)
 
 
