@@ -121,7 +121,7 @@ def _split(filled: np.ndarray, obj: np.ndarray, x0: int, y0: int, colour: str,
     # to call, which moves tied peaks and breaks "same frames, same detections".
     dt = ndimage.distance_transform_edt(filled > 0).astype(np.float32)
     work = dt.copy()
-    yy, xx = np.mgrid[0 : dt.shape[0], 0 : dt.shape[1]]
+    yy, xx = np.ogrid[0 : dt.shape[0], 0 : dt.shape[1]]
     seeds: list[tuple[float, float, float]] = []
     first = float(dt.max())
     while True:
