@@ -4,7 +4,7 @@
 Each library runs single-threaded (`single_thread()` pins OpenCV to one thread; a benchmark
 that uses torch also calls `torch.set_num_threads(1)`), so the figures are per core, but for
 the keys whose docstring says otherwise: `generate_fps` (2 workers) and
-`perception_learned_fps` (the network on a second thread).
+`perception_learned_fps` (the network in a helper process too).
 """
 
 from __future__ import annotations

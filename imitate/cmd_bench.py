@@ -16,7 +16,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "bench",
         help="measure speed figures (frames/s etc.), one core each",
         description="Run the speed benchmarks and print their figures: one core each, but "
-        "generate_fps (2 workers) and perception_learned_fps (2 threads).",
+        "generate_fps (2 workers) and perception_learned_fps (2 processes).",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--quick", action="store_true",

@@ -1,6 +1,7 @@
 """`perception_fps` and `perception_learned_fps`: detection and tracking speed, default
 resolution, 10 objects; the classic one on one core, the learned one (on `hard` frames) on
-two: the network on a second thread beside the detector, torch and OpenCV one thread each."""
+two: the network and the canonical rendering shared with a helper process, torch and OpenCV
+one thread each."""
 
 from __future__ import annotations
 
@@ -39,8 +40,8 @@ def perception_fps(quick: bool) -> float:
 
 
 def perception_learned_fps(quick: bool) -> float:
-    """Frames/s of the learned path as `observe_frames` runs it (network in batches on a
-    second thread, the detector reading the canonical renderings of the batches done, the hand
+    """Frames/s of the learned path as `observe_frames` runs it (network and canonical
+    rendering in batches, most of them in a helper process, the detector reading them, the hand
     found by background subtraction where the network missed it) plus tracking, over a
     `hard` demonstration's frames: two cores (`taskset -c 0` gives the one-core figure); best
     of 3 runs (1 when quick, on its first frames)."""

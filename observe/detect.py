@@ -186,11 +186,13 @@ def split_blob(blob: Blob, seeds: Sequence[ShapeSeed]) -> list[Detection]:
         owner = new_owner
         for k in range(len(seeds)):
             sel = owner == k
-            if np.count_nonzero(sel) < MIN_OBJECT_AREA_PX:
+            n = np.count_nonzero(sel)
+            if n < MIN_OBJECT_AREA_PX:
                 continue
-            cx[k], cy[k] = x[sel].mean(), y[sel].mean()
+            xk, yk = x[sel], y[sel]
+            cx[k], cy[k] = xk.sum() / n, yk.sum() / n  # `mean`'s numbers, without its overhead
             if block[k]:
-                z = (x[sel] - cx[k]) + 1j * (y[sel] - cy[k])
+                z = (xk - cx[k]) + 1j * (yk - cy[k])
                 c40 = complex(((z * z) ** 2).sum())
                 phi[k] = (math.atan2(c40.imag, c40.real) - math.pi) / 4.0
     out = []

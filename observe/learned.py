@@ -1,6 +1,7 @@
 """A learned segmenter (torch): camera frames -> per-pixel classes -> a canonical rendering in
 the renderer's own flat colours, which the classic detector then reads as a clean frame (as
-colour codes, `observe.detect.CodeDetector`, the network batches ahead on a second thread).
+colour codes, `observe.detect.CodeDetector`; on two cores a forked helper process makes most
+batches' renderings).
 
 The network tells figure from ground (object, ball marker, hand palm and fingers, pusher, bin
 fill, background); an object pixel's colour is the palette hue of the box-filtered frame
@@ -61,10 +62,10 @@ VERSION = 1
 DEFAULT_WEIGHTS = "segmenter.pt"
 MIN_EPISODES = len(TASKS)
 BATCH_FRAMES = 16  # fastest per frame on this CPU; fewer calls into torch per frame
-AHEAD_BATCHES = 8  # how far the network may run ahead of the detector (readings held: 29 MB)
+AHEAD_BATCHES = 8  # batches handed to the helper process at once (their codes: 13 MB shared)
 # Torch's own threads: the network's 16-channel convolutions are too small to split across
-# threads (a second costs more CPU than it saves); the second core runs the network beside
-# the detector instead (`detect_learned`).
+# threads (a second costs more CPU than it saves); the second core runs a helper process
+# beside the detector instead (`detect_learned`).
 INFERENCE_THREADS = 1
 HUE_BLUR_PX = 5  # box filter before reading an object pixel's hue: noise averages out
 # The colour each class is painted with in the canonical rendering; object pixels take the

@@ -128,7 +128,7 @@ def detect_all(frames: np.ndarray, camera: CameraModel, perception: str,
                ) -> tuple[tuple[BinObservation, ...], tuple[FrameDetections, ...]]:
     """Bins and per-frame detections, by colour thresholds (`classic`, one thread) or on the
     canonical renderings of the learned segmenter (`learned`, torch imported only then; the
-    network runs on a second thread and the hand is added where it missed it,
+    network shares its batches with a helper process and the hand is added where it missed it,
     `observe.learned.detect_learned`)."""
     if perception == "classic":
         return detect_classic(frames, camera)
