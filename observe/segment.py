@@ -27,7 +27,8 @@ kinematics alone, and labels every frame with the same `label_of`:
   been in contact with |vy| < `SETTLE_VY_MPS` for `SETTLE_FRAMES`, on noisy tracks
   `noisy_settle_extra_frames` longer: smoothing carries a rebound's velocity through zero
   over a few frames, where the truth's jumps); falling needs speed above
-  `REST_SPEED_MPS`. While the hand clips an object its position is biased, so contact is
+  `REST_SPEED_MPS`, but from a release (not a set-down) to the item's first impact it
+  falls whatever a noisy frame's contact test says. While the hand clips an object its position is biased, so contact is
   assumed before a grasp and not just after a release.
 - in_bin: the centre lies in a bin's pit, below the floor line.
 - speed and spin for resting / rolling / sliding: the smaller of the backward and forward
@@ -96,7 +97,7 @@ class SegmentConfig:
     noisy_min_segment_frames: int = 7
     rest_radius_sigmas: float = 3.5
     rest_min_frames: int = 8
-    release_look_frames: int = 12
+    release_look_frames: int = 16
     grasp_rest_radius_m: float = 0.02
     noisy_settle_extra_frames: int = 3
     set_down_frames: int = 5
@@ -104,6 +105,7 @@ class SegmentConfig:
     impact_half_frames: int = 10
     bin_settled_frames: int = 15
     landing_frames: int = 2
+    flight_frames: int = 30
 
     FIELDS: ClassVar[Rules] = {
         "gravity_mps2": Rule(0.0, 50.0, "m/s^2", open_lo=True),
@@ -145,6 +147,8 @@ class SegmentConfig:
                                    "bin's pit takes no new impact"),
         "landing_frames": Rule(0, 1000, doc="frames an item set down moves on the floor "
                                "after its fall before it rests"),
+        "flight_frames": Rule(0, 10_000, doc="frames after a release searched for the impact "
+                              "that ends the item's flight"),
         "grasp_rest_radius_m": Rule(0.0, 1.0, "m", doc="a noisy item this close to where it "
                                     "is grasped rests until the grasp; an item set down "
                                     "stays this close to where it was let go"),
@@ -531,6 +535,25 @@ def _carried(p: np.ndarray, fl: Fluents, cfg: SegmentConfig, hand: np.ndarray,
     return out, put_down
 
 
+def _flights(carried: np.ndarray, impact: np.ndarray, put_down: list[tuple[int, int, int]],
+             max_frames: int) -> np.ndarray:
+    """(T, K) frames from the end of each carry that did not set its item down to the item's
+    first impact within `max_frames`: the item flies all the way, whatever contact a noisy
+    frame mid-fall suggests (a fall cut into runs shorter than the label cleaning keeps would
+    merge back into the carry)."""
+    out = np.zeros_like(carried)
+    downs = {(k, r) for k, r, _ in put_down}
+    ends = np.argwhere(carried[:-1] & ~carried[1:])
+    for t, k in ends:
+        b = int(t) + 1
+        if (int(k), b) in downs:
+            continue
+        hits = np.flatnonzero(impact[b : b + max_frames, k])
+        if len(hits):
+            out[b : b + hits[0], k] = True
+    return out
+
+
 def _before_grasp(p: np.ndarray, carried: np.ndarray, radius_m: float) -> np.ndarray:
     """(T, K) the frames before each carry, back to where the item was last `radius_m` or more
     from where it was grasped: the hand lifts items from rest, and what moves a noisy item's
@@ -727,6 +750,7 @@ def kinematic_facts(fl: Fluents, config: SegmentConfig | None = None) -> FactArr
         state &= ~(carried[t] | (calm_run >= settle_frames))
         bouncing[t] = state
     falling = ~contact & ~bouncing & ~carried & (speed > REST_SPEED_MPS)
+    falling |= _flights(carried, impact, put_down, cfg.flight_frames)
     # A set-down item falls from the release, lands with the speed its fall gave it and moves
     # on the floor for `landing_frames` (rolling or sliding by its shape) before it rests.
     fall, landing = np.zeros_like(carried), np.zeros_like(carried)
