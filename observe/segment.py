@@ -28,8 +28,8 @@ kinematics alone, and labels every frame with the same `label_of`:
   `noisy_settle_extra_frames` longer: smoothing carries a rebound's velocity through zero
   over a few frames, where the truth's jumps); falling needs speed above
   `REST_SPEED_MPS`, but from a release (not a set-down) to the item's first impact it
-  falls whatever a noisy frame's contact test says. While the hand clips an object its position is biased, so contact is
-  assumed before a grasp and not just after a release.
+  falls whatever a noisy frame's contact test says. While the hand clips an object its
+  position is biased, so contact is assumed before a grasp and not just after a release.
 - in_bin: the centre lies in a bin's pit, below the floor line.
 - speed and spin for resting / rolling / sliding: the smaller of the backward and forward
   steps (a one-frame jump is not motion), median-filtered.

@@ -370,3 +370,21 @@ def test_an_item_lying_in_a_pit_takes_no_impact_from_a_piles_misreadings():
         assert np.flatnonzero(kinematic_facts(fl).impact[:, 0]).tolist() == [first]
         never = replace(SegmentConfig(), bin_settled_frames=10_000)
         assert np.flatnonzero(kinematic_facts(fl, never).impact[:, 0]).max() > 55
+
+
+def test_an_item_let_go_flies_until_its_first_impact():
+    """From the end of a carry the item flies to its first impact (whatever contact a noisy
+    frame suggests), but for an item set down, one whose impact comes after `max_frames`, and
+    after the impact."""
+    from observe.segment import _flights
+
+    t_n = 60
+    carried = np.zeros((t_n, 3), dtype=bool)
+    impact = np.zeros((t_n, 3), dtype=bool)
+    carried[5:20] = True
+    impact[31, 0] = impact[45, 0] = True  # track 0: let go at 20, lands at 31, bounces at 45
+    impact[31, 1] = True  # track 1: set down at 20
+    impact[55, 2] = True  # track 2: no impact within 30 frames of the release
+    flight = _flights(carried, impact, [(1, 20, 2)], 30)
+    assert np.flatnonzero(flight[:, 0]).tolist() == list(range(20, 31))
+    assert not flight[:, 1].any() and not flight[:, 2].any()
