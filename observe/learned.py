@@ -559,7 +559,7 @@ def _helper_main(net: SegmenterNet, stem: tuple[torch.Tensor, torch.Tensor],
             first_classes, codes = _batch_codes(net, stem, frames[j * batch : (j + 1) * batch])
             slot_codes[slot, : len(codes)] = codes
             conn.send((j, slot, first_classes))
-    except EOFError:  # the reader stopped early
+    except EOFError:  # the parent is gone
         pass
     except BaseException:
         conn.send(traceback.format_exc())

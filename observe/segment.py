@@ -543,14 +543,11 @@ def _flights(carried: np.ndarray, impact: np.ndarray, put_down: list[tuple[int, 
     merge back into the carry)."""
     out = np.zeros_like(carried)
     downs = {(k, r) for k, r, _ in put_down}
-    ends = np.argwhere(carried[:-1] & ~carried[1:])
-    for t, k in ends:
-        b = int(t) + 1
-        if (int(k), b) in downs:
-            continue
-        hits = np.flatnonzero(impact[b : b + max_frames, k])
-        if len(hits):
-            out[b : b + hits[0], k] = True
+    for k in range(carried.shape[1]):
+        for _, b in finite_runs(carried[:, k]):
+            hits = np.flatnonzero(impact[b : b + max_frames, k])
+            if (k, b) not in downs and len(hits):
+                out[b : b + hits[0], k] = True
     return out
 
 
