@@ -10,9 +10,9 @@ was cut from a blob whose other parts item-sized tracks took (a pile of tracked 
 
 At the end, tracks that never moved and were seen only now and then are dropped: static
 shapes that flicker in and out of detection (distractors), not objects; with
-`fragment_size_frac`, so are tracks that much smaller than the largest track (a generated
-scene's items differ in size by at most a factor of 2): specks, torn-off outline pieces and
-the smaller distractors;
+`fragment_size_frac`, so are tracks that much smaller than the largest of the tracks seen
+in half the frames or more (items stay in view; a generated scene's items differ in size by
+at most a factor of 2): specks, torn-off outline pieces and the smaller distractors;
 and tracks never seen whole (every view of them a piece of a larger blob): items start
 apart and in view, so such a track is a fragment of one.
 With `min_seen_frac`, tracks seen in too few of the frames between their first and last view
@@ -49,6 +49,7 @@ BLOB_MAX_AREA_RATIO = 1.4  # a blob bigger than its tracks' areas allow holds an
 FRAGMENT_FRAC = 0.75  # closer to a claimed same-colour detection than this times its size
 PHANTOM_STILL_PX = 3.0  # a track whose points all lie this close (or half its size) ...
 PHANTOM_SEEN_FRAC = 0.5  # ... and that was seen in fewer of its frames is dropped
+ITEM_SEEN_FRAC = 0.5  # a track seen in this fraction of the frames is an item's
 FLOAT_REST_FRAMES = 30  # a track still (within `FLOAT_STILL_PX`) this many frames ...
 FLOAT_STILL_PX = 2.0
 FLOAT_HEIGHT_SIZES = 3.0  # ... this many of its sizes above the floor line ...
@@ -91,7 +92,7 @@ class TrackConfig:
         "coast_frames": Rule(0, 10_000, doc="frames an item hidden in the hand is reported "
                              "where the hand takes it (0: left unseen)"),
         "fragment_size_frac": Rule(0.0, 1.0, doc="tracks under this fraction of the largest "
-                                   "track's size are dropped (0: none)"),
+                                   "item track's size are dropped (0: none)"),
         "min_seen_frac": Rule(0.0, 1.0, doc="tracks seen (or coasted in the hand) in fewer "
                               "than this fraction of the frames from their first to their last "
                               "view are dropped (0: none)"),
@@ -428,10 +429,17 @@ class Tracker:
             return True
         return len(tr.rows) < self.cfg.min_seen_frac * (max(tr.rows) - min(tr.rows) + 1)
 
+    def _item_size(self) -> float:
+        """The size fragments are judged against: the largest of the tracks seen in at least
+        `ITEM_SEEN_FRAC` of the frames (items stay in view; a pile seen as one blob for a few
+        frames is not one of them), or of all tracks when none was."""
+        lasting = [tr.size for tr in self.tracks if len(tr.rows) >= ITEM_SEEN_FRAC * self.frame]
+        return max(lasting or [tr.size for tr in self.tracks], default=0.0)
+
     def finish(self) -> Tracks:
-        largest = max((tr.size for tr in self.tracks), default=0.0)
+        least = self.cfg.fragment_size_frac * self._item_size()
         kept = [tr for tr in self.tracks if not self._phantom(tr) and not self._flickers(tr)
-                and tr.size >= self.cfg.fragment_size_frac * largest]
+                and tr.size >= least]
         t_n, k_n = self.frame, len(kept)
         xy = np.full((t_n, k_n, 2), np.nan)
         angle = np.full((t_n, k_n), np.nan)

@@ -247,6 +247,20 @@ def test_specks_far_smaller_than_the_items_are_not_tracks(episode):
     assert sorted(np.round(tracks.size_px)) == [8, 16]
 
 
+def test_a_big_track_of_a_few_frames_does_not_make_the_items_specks(episode):
+    """On learned pictures specks are judged against the items' size, which the tracks seen
+    in most frames give: a big blob tracked for the last few frames (a pile of items read as
+    one) does not get the items, less than half its size, dropped as specks."""
+    from observe.records import FrameDetections
+
+    frames = [FrameDetections((_ball((100.0, 100.0)), _ball((200.0, 100.0), 150.0)) + (
+        (_ball((300.0, 200.0), 2000.0),) if t >= 50 else ()), None) for t in range(60)]
+    tracks = track(frames, episode.camera, episode.frame_period_s, config=LEARNED_TRACKING)
+    assert tracks.n_tracks == 3
+    assert tracks.visible[:, :2].all()
+    assert sorted(np.round(tracks.size_px)) == [14, 16, 50]
+
+
 def test_a_track_never_seen_whole_is_not_an_item(episode):
     """On learned pictures a track whose every view is a piece of a larger blob (never the
     whole of what was seen there: a fragment) is dropped; classic tracking keeps it."""
