@@ -545,8 +545,10 @@ def _flights(carried: np.ndarray, impact: np.ndarray, put_down: list[tuple[int, 
     downs = {(k, r) for k, r, _ in put_down}
     for k in range(carried.shape[1]):
         for _, b in finite_runs(carried[:, k]):
+            if (k, b) in downs:
+                continue
             hits = np.flatnonzero(impact[b : b + max_frames, k])
-            if (k, b) not in downs and len(hits):
+            if len(hits):
                 out[b : b + hits[0], k] = True
     return out
 
