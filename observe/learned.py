@@ -339,16 +339,38 @@ class Classified:
     marker_margin: np.ndarray  # (T, h, w) float32
 
 
-def _raw_stem(net: SegmenterNet) -> tuple[torch.Tensor, torch.Tensor]:
-    """The stem's weight and bias for raw 0-255 pixels: the input scaling folded in, so
-    frames go to the network with one uint8 -> float conversion. The weight is contiguous
-    (a tenth faster here than channels-last, the same numbers)."""
-    w, b = net.stem.weight, net.stem.bias
-    return (w / 255.0).contiguous(), b - 0.5 * w.sum(dim=(1, 2, 3))
+def inference_dtype() -> torch.dtype:
+    """The number type the network runs in: bfloat16 where oneDNN has it on this CPU (AVX-512:
+    the convolutions take two thirds of float32's time, and about 1 pixel's class in 10,000
+    differs), else float32."""
+    supported = getattr(torch.ops.mkldnn, "_is_mkldnn_bf16_supported", None)
+    return torch.bfloat16 if supported is not None and supported() else torch.float32
 
 
-def _quarter_logits(net: SegmenterNet, stem: tuple[torch.Tensor, torch.Tensor],
-                    frames: np.ndarray) -> torch.Tensor:
+@dataclass(frozen=True)
+class Inference:
+    """The network's weights as inference uses them, in `dtype`: the stem's for raw 0-255
+    pixels (the input scaling folded in, so frames go in with one uint8 conversion), each body
+    convolution's with its dilation, and the head's."""
+
+    dtype: torch.dtype
+    stem: tuple[torch.Tensor, torch.Tensor]
+    body: tuple[tuple[torch.Tensor, torch.Tensor, int], ...]
+    head: tuple[torch.Tensor, torch.Tensor]
+
+
+def inference(net: SegmenterNet, dtype: torch.dtype | None = None) -> Inference:
+    """`net` prepared for inference in `dtype` (default `inference_dtype()`)."""
+    dtype = inference_dtype() if dtype is None else dtype
+    with torch.inference_mode():
+        w, b = net.stem.weight, net.stem.bias
+        return Inference(
+            dtype, ((w / 255.0).contiguous().to(dtype), (b - 0.5 * w.sum(dim=(1, 2, 3))).to(dtype)),
+            tuple((c.weight.to(dtype), c.bias.to(dtype), c.dilation[0]) for c in net.body),
+            (net.head.weight.to(dtype), net.head.bias.to(dtype)))
+
+
+def _quarter_logits(net: Inference, frames: np.ndarray) -> torch.Tensor:
     """(B, H, W, 3) uint8 -> the head's output as (B, K, 2, 2, H/4, W/4) logits, contiguous
     class planes (sub-pixel (i, j) of quarter-resolution cell (y, x) is half-resolution pixel
     (2y + i, 2x + j)); bottom and right edges repeated up to multiples of 4. The 1x1 head is
@@ -358,14 +380,14 @@ def _quarter_logits(net: SegmenterNet, stem: tuple[torch.Tensor, torch.Tensor],
     pad_h, pad_w = -h % 4, -w % 4
     if pad_h or pad_w:
         frames = np.pad(frames, ((0, 0), (0, pad_h), (0, pad_w), (0, 0)), mode="edge")
-    x = torch.from_numpy(np.ascontiguousarray(frames)).permute(0, 3, 1, 2).float()
-    f = F.conv2d(x, stem[0], stem[1], stride=4).relu_()
-    for conv in net.body:
-        f = conv(f).add_(f).relu_()
+    x = torch.from_numpy(np.ascontiguousarray(frames)).permute(0, 3, 1, 2).to(net.dtype)
+    f = F.conv2d(x, *net.stem, stride=4).relu_()
+    for weight, bias, d in net.body:
+        f = F.conv2d(f, weight, bias, padding=d, dilation=d).add_(f).relu_()
     b, c, qh, qw = f.shape
     pixels = f.permute(0, 2, 3, 1).reshape(b, qh * qw, c)  # a view of channels-last memory
-    weight = net.head.weight.reshape(1, -1, c).expand(b, -1, -1)
-    out = torch.baddbmm(net.head.bias.view(1, -1, 1), weight, pixels.transpose(1, 2))
+    weight = net.head[0].reshape(1, -1, c).expand(b, -1, -1)
+    out = torch.baddbmm(net.head[1].view(1, -1, 1), weight, pixels.transpose(1, 2))
     return out.view(b, len(CLASSES), 2, 2, qh, qw)
 
 
@@ -376,9 +398,8 @@ def classify(net: SegmenterNet, frames: np.ndarray, batch: int = BATCH_FRAMES) -
     threads = torch.get_num_threads()
     torch.set_num_threads(INFERENCE_THREADS)
     try:
-        with torch.inference_mode():
-            stem = _raw_stem(net)
-        parts = [_classify_batch(net, stem, frames[a : a + batch])
+        ready = inference(net)
+        parts = [_classify_batch(ready, frames[a : a + batch])
                  for a in range(0, len(frames), batch)]
     finally:
         torch.set_num_threads(threads)
@@ -386,20 +407,20 @@ def classify(net: SegmenterNet, frames: np.ndarray, batch: int = BATCH_FRAMES) -
                         for k in ("classes", "object_margin", "marker_margin")))
 
 
-def _classify_batch(net: SegmenterNet, stem: tuple[torch.Tensor, torch.Tensor],
-                    frames: np.ndarray) -> Classified:
+def _classify_batch(net: Inference, frames: np.ndarray) -> Classified:
     """One batch's classes and margins; the reductions over the class planes run at quarter
     resolution, before the sub-pixel shuffle, in few calls into torch (each takes the GIL,
     which the detector's thread holds between its OpenCV calls)."""
     h, w = frames.shape[1:3]
     shape = ((h + 1) // 2, (w + 1) // 2)
     with torch.inference_mode():
-        q = _quarter_logits(net, stem, frames)
+        q = _quarter_logits(net, frames)
         o, m = q[:, OBJECT], q[:, MARKER]
         best = q.max(dim=1).indices.to(torch.uint8)  # the first of tied classes wins
         rest = torch.maximum(q[:, NOT_OBJECT[0]], q[:, PALM:].amax(dim=1))
-        return Classified(_half(best, *shape), _half(torch.maximum(o, m) - rest, *shape),
-                          _half(m - o, *shape))
+        return Classified(_half(best, *shape),
+                          _half((torch.maximum(o, m) - rest).float(), *shape),
+                          _half((m - o).float(), *shape))
 
 
 def usable_cores() -> int:
@@ -442,10 +463,9 @@ def _helper_possible() -> bool:
             and "fork" in mp.get_all_start_methods())
 
 
-def _batch_codes(net: SegmenterNet, stem: tuple[torch.Tensor, torch.Tensor],
-                 frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _batch_codes(net: Inference, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """One batch's first classes (half resolution) and canonical codes (B, H, W)."""
-    seen = _classify_batch(net, stem, frames)
+    seen = _classify_batch(net, frames)
     return seen.classes[0], np.stack([canonical_codes(seen, k, f)
                                       for k, f in enumerate(frames)])
 
@@ -461,20 +481,18 @@ def _code_batches(net: SegmenterNet, frames: np.ndarray, batch: int, helper: boo
     threads = torch.get_num_threads()
     torch.set_num_threads(INFERENCE_THREADS)
     try:
-        with torch.inference_mode():
-            stem = _raw_stem(net)
+        ready = inference(net)
         starts = range(0, len(frames), batch)
         if not helper or len(starts) < 2:
             for a in starts:
-                yield a, *_batch_codes(net, stem, frames[a : a + batch])
+                yield a, *_batch_codes(ready, frames[a : a + batch])
             return
-        yield from _shared_code_batches(net, stem, frames, batch)
+        yield from _shared_code_batches(ready, frames, batch)
     finally:
         torch.set_num_threads(threads)
 
 
-def _shared_code_batches(net: SegmenterNet, stem: tuple[torch.Tensor, torch.Tensor],
-                         frames: np.ndarray, batch: int
+def _shared_code_batches(net: Inference, frames: np.ndarray, batch: int
                          ) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
     """`_code_batches` with a forked helper process (see there). Jobs go to the helper as
     (batch index, slot) over a pipe and come back the same way once its codes are in the
@@ -486,7 +504,7 @@ def _shared_code_batches(net: SegmenterNet, stem: tuple[torch.Tensor, torch.Tens
     slot_codes = np.frombuffer(shared, np.uint8).reshape(slots, batch, h, w)
     ctx = mp.get_context("fork")
     here, there = ctx.Pipe()
-    helper = ctx.Process(target=_helper_main, args=(net, stem, frames, batch, slot_codes,
+    helper = ctx.Process(target=_helper_main, args=(net, frames, batch, slot_codes,
                                                     there, here), daemon=True)
     helper.start()
     there.close()
@@ -496,12 +514,11 @@ def _shared_code_batches(net: SegmenterNet, stem: tuple[torch.Tensor, torch.Tens
             if given < n:
                 _give(here, (given, slot))
                 given += 1
-        ready = {0: _batch_codes(net, stem, frames[:batch])}
+        ready = {0: _batch_codes(net, frames[:batch])}
         for i in range(n):
             while i not in ready:
                 if given < n and not here.poll():
-                    ready[given] = _batch_codes(net, stem,
-                                                frames[given * batch : (given + 1) * batch])
+                    ready[given] = _batch_codes(net, frames[given * batch : (given + 1) * batch])
                     given += 1
                     continue
                 j, slot, first_classes = _received(here)
@@ -543,9 +560,8 @@ def _received(conn) -> tuple[int, int, np.ndarray]:
     return message
 
 
-def _helper_main(net: SegmenterNet, stem: tuple[torch.Tensor, torch.Tensor],
-                 frames: np.ndarray, batch: int, slot_codes: np.ndarray, conn, parent_end
-                 ) -> None:
+def _helper_main(net: Inference, frames: np.ndarray, batch: int, slot_codes: np.ndarray,
+                 conn, parent_end) -> None:
     """The helper process: for each job (batch index, slot) until None, the batch's codes into
     the slot, then (index, slot, first classes) back; a failure goes back as its traceback.
     It closes its copy of the parent's end of the pipe, so that it sees the end of input
@@ -556,7 +572,7 @@ def _helper_main(net: SegmenterNet, stem: tuple[torch.Tensor, torch.Tensor],
         torch.set_num_threads(INFERENCE_THREADS)
         while (job := conn.recv()) is not None:
             j, slot = job
-            first_classes, codes = _batch_codes(net, stem, frames[j * batch : (j + 1) * batch])
+            first_classes, codes = _batch_codes(net, frames[j * batch : (j + 1) * batch])
             slot_codes[slot, : len(codes)] = codes
             conn.send((j, slot, first_classes))
     except EOFError:  # the parent is gone

@@ -23,6 +23,7 @@ from observe.learned import (
     TrainConfig,
     TrainingSet,
     WeightsError,
+    _classify_batch,
     bins_from_classes,
     canonical,
     canonical_codes,
@@ -30,6 +31,7 @@ from observe.learned import (
     classify,
     default_weights_path,
     detect_learned,
+    inference,
     load_weights,
     save_weights,
     train_segmenter,
@@ -118,6 +120,20 @@ def test_shipped_weights_find_the_items_of_a_hard_frame(hard_data):
     assert len(found) == len(truth)  # the distractors are not objects
 
 
+def test_bfloat16_inference_reads_the_frames_as_float32_does(hard_data):
+    """Where the CPU runs the network in bfloat16 (`inference_dtype`), its classes and object
+    outlines are float32's on all but a few pixels in 10,000."""
+    _, episode, _ = hard_data
+    net = load_weights(None, 400, 250)
+    frames = episode.frames[:16]
+    a, b = (_classify_batch(inference(net, dtype), frames)
+            for dtype in (torch.float32, torch.bfloat16))
+    assert a.classes.shape == b.classes.shape == (16, 125, 200)
+    assert np.mean(a.classes != b.classes) < 1e-3
+    assert np.mean((a.object_margin > 0) != (b.object_margin > 0)) < 1e-3
+    assert (a.classes == OBJECT).sum() > 1000
+
+
 def _same_detections(a, b) -> bool:
     """Frame detections equal field by field (as their reprs: a filled-in hand's depth is
     NaN), outline points included."""
@@ -157,9 +173,9 @@ def test_the_helper_process_changes_no_detection(hard_data, monkeypatch):
     made_here: list[int] = []
     batch_codes = observe.learned._batch_codes
 
-    def counted(net, stem, batch_frames):
+    def counted(net, batch_frames):
         made_here.append(len(batch_frames))  # the helper's calls count in its own memory
-        return batch_codes(net, stem, batch_frames)
+        return batch_codes(net, batch_frames)
 
     monkeypatch.setattr(observe.learned, "_batch_codes", counted)
     for cores, batch in ((2, 2), (2, 3), (1, 8)):
@@ -193,12 +209,12 @@ def test_a_failing_or_dying_helper_is_reported_and_none_is_left(hard_data, monke
     batch_codes = observe.learned._batch_codes
 
     def failing(how):
-        def make(net, stem, batch_frames):
+        def make(net, batch_frames):
             if os.getpid() != here:
                 if how == "raise":
                     raise ValueError("a batch the helper cannot make")
                 os._exit(3)
-            return batch_codes(net, stem, batch_frames)
+            return batch_codes(net, batch_frames)
         return make
 
     monkeypatch.setattr(observe.learned, "_batch_codes", failing("raise"))
