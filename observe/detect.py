@@ -79,26 +79,33 @@ def _measure(filled: np.ndarray, obj: np.ndarray, x0: int, y0: int, colour: str,
              partial: bool, shape: str | None = None, blob: Blob | None = None,
              edge_px: np.ndarray | None = None) -> Detection:
     """One object from its filled mask (marker included) and its object-pixel mask (ROI at
-    x0, y0); `shape` when known, else classified; `blob` and `edge_px` are passed on. A
-    block's angle and its squareness come from the complex moment sum((z - c)^4), whose
-    argument turns four times as fast as the square."""
-    m = cv2.moments(filled, True)
-    area = m["m00"]
-    cx, cy = m["m10"] / area, m["m01"] / area
-    marker = cv2.subtract(filled, obj)
-    mm = cv2.moments(marker, True)
-    has_marker = mm["m00"] >= 2
+    x0, y0); see `_measure_pixels`."""
     ys, xs = np.nonzero(filled)
+    return _measure_pixels(xs, ys, obj[ys, xs] == 0, x0, y0, colour, partial, shape, blob,
+                           edge_px)
+
+
+def _measure_pixels(xs: np.ndarray, ys: np.ndarray, marker: np.ndarray, x0: int, y0: int,
+                    colour: str, partial: bool, shape: str | None = None,
+                    blob: Blob | None = None, edge_px: np.ndarray | None = None) -> Detection:
+    """One object from its pixels (ROI columns and rows at x0, y0, in row-major order, marker
+    included) and which of them are marker; `shape` when known, else classified; `blob` and
+    `edge_px` are passed on. Centres are the pixels' means (their sums are whole numbers, so
+    exact). A block's angle and its squareness come from the complex moment
+    sum((z - c)^4), whose argument turns four times as fast as the square."""
+    area = float(len(xs))
+    cx, cy = int(xs.sum()) / area, int(ys.sum()) / area
+    n_marker = int(np.count_nonzero(marker))
     z = (xs - cx) + 1j * (ys - cy)
     c40 = complex(((z * z) ** 2).sum())
     squareness = abs(c40) / area**3  # 1/60 for a square, 0 for a disc
     marker_xy = None
     if shape is None:
-        shape = "ball" if has_marker or squareness < BLOCK_MIN_SQUARENESS else "block"
+        shape = "ball" if n_marker >= 2 or squareness < BLOCK_MIN_SQUARENESS else "block"
     if shape == "ball":
         size = 2.0 * math.sqrt(area / math.pi)
-        if has_marker:
-            mx, my = mm["m10"] / mm["m00"], mm["m01"] / mm["m00"]
+        if n_marker >= 2:
+            mx, my = int(xs[marker].sum()) / n_marker, int(ys[marker].sum()) / n_marker
             angle = math.atan2(-(my - cy), mx - cx)
             marker_xy = (mx + x0, my + y0)
         else:
@@ -108,9 +115,10 @@ def _measure(filled: np.ndarray, obj: np.ndarray, x0: int, y0: int, colour: str,
         angle = math.nan if partial else _wrap_quarter(
             -(math.atan2(c40.imag, c40.real) - math.pi) / 4.0
         )
-    bx, by, bw, bh = cv2.boundingRect(filled)
-    return Detection(colour, shape, (cx + x0, cy + y0), angle, size, area,
-                     (bx + x0, by + y0, bw, bh), partial, marker_xy, edge_px, blob)
+    bx, by = int(xs.min()), int(ys[0])
+    bbox = (bx + x0, by + y0, int(xs.max()) - bx + 1, int(ys[-1]) - by + 1)
+    return Detection(colour, shape, (cx + x0, cy + y0), angle, size, area, bbox, partial,
+                     marker_xy, edge_px, blob)
 
 
 def _split(filled: np.ndarray, obj: np.ndarray, x0: int, y0: int, colour: str,
@@ -121,7 +129,7 @@ def _split(filled: np.ndarray, obj: np.ndarray, x0: int, y0: int, colour: str,
     # to call, which moves tied peaks and breaks "same frames, same detections".
     dt = ndimage.distance_transform_edt(filled > 0).astype(np.float32)
     work = dt.copy()
-    yy, xx = np.ogrid[0 : dt.shape[0], 0 : dt.shape[1]]
+    yy, xx = np.arange(dt.shape[0])[:, None], np.arange(dt.shape[1])[None, :]
     seeds: list[tuple[float, float, float]] = []
     first = float(dt.max())
     while True:
@@ -130,18 +138,18 @@ def _split(filled: np.ndarray, obj: np.ndarray, x0: int, y0: int, colour: str,
             break
         seeds.append((float(px), float(py), float(peak)))
         work[(xx - px) ** 2 + (yy - py) ** 2 <= (1.42 * peak + 0.5) ** 2] = 0
-    if len(seeds) < 2:
-        return [_measure(filled, obj, x0, y0, colour, partial, blob=blob)]
     ys, xs = np.nonzero(filled)
+    marker = obj[ys, xs] == 0
+    if len(seeds) < 2:
+        return [_measure_pixels(xs, ys, marker, x0, y0, colour, partial, blob=blob)]
     s = np.array(seeds)
     cost = np.hypot(xs[:, None] - s[None, :, 0], ys[:, None] - s[None, :, 1]) - s[None, :, 2]
     owner = np.argmin(cost, axis=1)
     out = []
     for k in range(len(seeds)):
-        part = np.zeros_like(filled)
-        part[ys[owner == k], xs[owner == k]] = 255
-        out.append(_measure(part, cv2.bitwise_and(part, obj), x0, y0, colour, partial,
-                            blob=blob))
+        sel = owner == k
+        out.append(_measure_pixels(xs[sel], ys[sel], marker[sel], x0, y0, colour, partial,
+                                   blob=blob))
     return out
 
 
@@ -195,19 +203,21 @@ def split_blob(blob: Blob, seeds: Sequence[ShapeSeed]) -> list[Detection]:
                 z = (xk - cx[k]) + 1j * (yk - cy[k])
                 c40 = complex(((z * z) ** 2).sum())
                 phi[k] = (math.atan2(c40.imag, c40.real) - math.pi) / 4.0
+    marker = blob.obj_mask[ys, xs] == 0
     out = []
     for k, seed in enumerate(seeds):
-        part = np.zeros_like(blob.mask)
-        part[ys[owner == k], xs[owner == k]] = 255
-        if cv2.countNonZero(part) < MIN_OBJECT_AREA_PX:
+        sel = owner == k
+        if np.count_nonzero(sel) < MIN_OBJECT_AREA_PX:
             continue
         edge = None
         if blob.edge_ok is not None:
+            part = np.zeros_like(blob.mask)
+            part[ys[sel], xs[sel]] = 255
             contour = max(cv2.findContours(part, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[0],
                           key=len)
             edge = _edge(contour, blob.edge_ok, blob, cv2.subtract(blob.mask, part))
-        out.append(_measure(part, cv2.bitwise_and(part, blob.obj_mask), blob.x0, blob.y0,
-                            blob.colour, blob.partial, seed.shape, blob, edge))
+        out.append(_measure_pixels(xs[sel], ys[sel], marker[sel], blob.x0, blob.y0,
+                                   blob.colour, blob.partial, seed.shape, blob, edge))
     return out
 
 
