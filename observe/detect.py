@@ -121,13 +121,23 @@ def _measure_pixels(xs: np.ndarray, ys: np.ndarray, marker: np.ndarray, x0: int,
                      marker_xy, edge_px, blob)
 
 
+def _distances(filled: np.ndarray) -> np.ndarray:
+    """Each pixel's Euclidean distance to the nearest zero pixel of the region, float32, as
+    scipy's exact transform gives it. OpenCV's precise transform is four times faster, but its
+    float32 results differ in the last bits from call to call (which would move tied peaks and
+    break "same frames, same detections"): each is snapped to the root of a whole number, as
+    every such distance is. A region without a zero pixel goes to scipy."""
+    if cv2.countNonZero(filled) == filled.size:
+        return ndimage.distance_transform_edt(filled > 0).astype(np.float32)
+    d = cv2.distanceTransform(filled, cv2.DIST_L2, cv2.DIST_MASK_PRECISE).astype(np.float64)
+    return np.sqrt(np.rint(d * d)).astype(np.float32)
+
+
 def _split(filled: np.ndarray, obj: np.ndarray, x0: int, y0: int, colour: str,
            partial: bool, blob: Blob | None = None) -> list[Detection]:
     """Split a blob of touching same-colour objects at its distance-transform peaks; each
     part keeps `blob`."""
-    # scipy's exact transform: OpenCV 5's DIST_MASK_PRECISE differs in the last bits from call
-    # to call, which moves tied peaks and breaks "same frames, same detections".
-    dt = ndimage.distance_transform_edt(filled > 0).astype(np.float32)
+    dt = _distances(filled)
     work = dt.copy()
     yy, xx = np.arange(dt.shape[0])[:, None], np.arange(dt.shape[1])[None, :]
     seeds: list[tuple[float, float, float]] = []

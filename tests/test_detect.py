@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 import pytest
+from scipy import ndimage
 
 from observe.detect import (
     Detector,
     IncrementalDetector,
     ShapeSeed,
+    _distances,
     detect_bins,
     detect_frame,
     noise_sigma,
@@ -184,3 +187,29 @@ def test_noisy_frames_give_the_same_objects():
         d = _nearest(dets, uv)
         assert math.hypot(d.xy_px[0] - uv[0], d.xy_px[1] - uv[1]) < 1.5
     assert [b.colour for b in detect_bins(noisy, renderer.camera)] == ["red", "blue"]
+
+
+def test_the_fast_distance_transform_is_scipys_exact_one():
+    """`_distances` (OpenCV's transform snapped to roots of whole numbers) equals scipy's
+    exact Euclidean transform, bit for bit, on piles of discs and turned squares cut to their
+    bounding box (touching every border) or not, and on a region with no zero pixel."""
+    rng = np.random.default_rng(5)
+    for _ in range(400):
+        h, w = (int(v) for v in rng.integers(3, 90, 2))
+        mask = np.zeros((h, w), np.uint8)
+        for _ in range(int(rng.integers(1, 5))):
+            centre = rng.uniform(0, [w, h])
+            if rng.random() < 0.5:
+                cv2.circle(mask, tuple(int(v) for v in centre), int(rng.integers(1, 25)), 255, -1)
+            else:
+                side = float(rng.uniform(2, 30))
+                corners = cv2.boxPoints((tuple(centre), (side, side), float(rng.uniform(0, 90))))
+                cv2.fillPoly(mask, [corners.astype(np.int32)], 255)
+        x, y, bw, bh = cv2.boundingRect(mask)
+        if rng.random() < 0.5 and bw:
+            mask = mask[y : y + bh, x : x + bw].copy()
+        exact = ndimage.distance_transform_edt(mask > 0).astype(np.float32)
+        assert np.array_equal(_distances(mask), exact)
+    full = np.full((6, 9), 255, np.uint8)
+    assert np.array_equal(_distances(full), ndimage.distance_transform_edt(full > 0)
+                          .astype(np.float32))
