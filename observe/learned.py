@@ -28,7 +28,7 @@ import os
 import signal
 import traceback
 from collections.abc import Iterator
-from contextlib import closing, contextmanager
+from contextlib import closing
 from dataclasses import asdict, dataclass
 from importlib import resources
 from pathlib import Path
@@ -41,14 +41,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from observe.background import HandSearch
-from observe.detect import (
-    HUE_CLASS,
-    MIN_AGENT_AREA_PX,
-    CodeDetector,
-    IncrementalDetector,
-    detect_bins,
-    is_noisy,
-)
+from observe.detect import HUE_CLASS, CodeDetector, IncrementalDetector, detect_bins, is_noisy
 from observe.records import BinObservation, FrameDetections, Tracks
 from world.camera import CameraModel
 from world.demonstrator import run_demonstration
@@ -439,43 +432,28 @@ def usable_cores() -> int:
 def detect_learned(net: SegmenterNet, frames: np.ndarray, camera: CameraModel,
                    batch: int = BATCH_FRAMES
                    ) -> tuple[tuple[BinObservation, ...], tuple[FrameDetections, ...]]:
-    """Bins and per-frame detections of (T, H, W, 3) frames through the segmenter
-    (`learned_detections`, all of them)."""
-    with learned_detections(net, frames, camera, batch) as (bins, stream):
-        return bins, tuple(stream)
-
-
-@contextmanager
-def learned_detections(net: SegmenterNet, frames: np.ndarray, camera: CameraModel,
-                       batch: int = BATCH_FRAMES
-                       ) -> Iterator[tuple[tuple[BinObservation, ...],
-                                           Iterator[FrameDetections]]]:
-    """Bins and a stream of the per-frame detections of (T, H, W, 3) frames through the
-    segmenter, the hand added by background subtraction where the network missed it
-    (`HandSearch.stream`): batches of `batch` frames are classified and rendered as canonical
-    codes (`_code_batches`, here and, on two cores, in a helper process too) while this
-    process reads them in order, so a consumer of the stream (the tracker) works while the
-    network works on later frames. Leaving the context stops the helper."""
+    """Bins and per-frame detections of (T, H, W, 3) frames through the segmenter, the hand
+    added by background subtraction where the network missed it (`HandSearch`): batches of
+    `batch` frames are classified and rendered as canonical codes (`_code_batches`, here and,
+    on two cores, in a helper process too) while this process reads them in order and, once a
+    hand has been seen, searches the frames without one."""
+    out: list[FrameDetections] = []
+    hands = HandSearch(frames)
+    hand_seen = False
     with closing(_code_batches(net, frames, batch, _helper_possible())) as batches:
-        first = next(batches)
-        bins = bins_from_classes(first[1], frames[:15], camera)
-        read = _code_reader(first[2][0])
-        hands = HandSearch(frames)
-
-        def detections() -> Iterator[FrameDetections]:
-            for _, _, codes, looks in itertools.chain([first], batches):
-                hands.remember(looks)
-                yield from (read(code) for code in codes)
-
-        yield bins, hands.stream(detections())
-
-
-def _hand_missing(code: np.ndarray) -> bool:
-    """Whether a frame's codes show too little hand for the detector to find one (under twice
-    `MIN_AGENT_AREA_PX` palm and finger pixels) and no pusher: the reader will search it for
-    the hand (`HandSearch`)."""
-    return (cv2.countNonZero(cv2.inRange(code, PALM, FINGER)) < 2 * MIN_AGENT_AREA_PX
-            and cv2.countNonZero(cv2.inRange(code, PUSHER, PUSHER)) < MIN_AGENT_AREA_PX)
+        for a, first_classes, codes in batches:
+            if a == 0:
+                bins = bins_from_classes(first_classes, frames[:15], camera)
+                read = _code_reader(codes[0])
+            for k, code in enumerate(codes):
+                dets = read(code)
+                out.append(dets)
+                if dets.agent is None:
+                    if hand_seen:
+                        hands.look(a + k)
+                elif dets.agent.colour == "hand":
+                    hand_seen = True
+    return bins, hands.fill(tuple(out))
 
 
 def _helper_possible() -> bool:
@@ -493,9 +471,8 @@ def _batch_codes(net: Inference, frames: np.ndarray) -> tuple[np.ndarray, np.nda
 
 
 def _code_batches(net: SegmenterNet, frames: np.ndarray, batch: int, helper: bool
-                  ) -> Iterator[tuple[int, np.ndarray, np.ndarray, dict[int, list]]]:
-    """(first frame, its classes, canonical codes, hand blobs found ahead) of each batch of
-    `batch` frames, in order (the blobs only from the helper, `_helper_main`).
+                  ) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+    """(first frame, its classes, canonical codes) of each batch of `batch` frames, in order.
     With `helper` a forked process shares the batches: this one hands it up to
     `AHEAD_BATCHES` of them (each into a slot of memory both share) and takes the next one
     itself whenever the one it needs is not ready; else all are done here. Torch runs on one
@@ -508,7 +485,7 @@ def _code_batches(net: SegmenterNet, frames: np.ndarray, batch: int, helper: boo
         starts = range(0, len(frames), batch)
         if not helper or len(starts) < 2:
             for a in starts:
-                yield a, *_batch_codes(ready, frames[a : a + batch]), {}
+                yield a, *_batch_codes(ready, frames[a : a + batch])
             return
         yield from _shared_code_batches(ready, frames, batch)
     finally:
@@ -516,7 +493,7 @@ def _code_batches(net: SegmenterNet, frames: np.ndarray, batch: int, helper: boo
 
 
 def _shared_code_batches(net: Inference, frames: np.ndarray, batch: int
-                         ) -> Iterator[tuple[int, np.ndarray, np.ndarray, dict[int, list]]]:
+                         ) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
     """`_code_batches` with a forked helper process (see there). Jobs go to the helper as
     (batch index, slot) over a pipe and come back the same way once its codes are in the
     slot; the codes are copied out and the slot handed out again at once."""
@@ -537,17 +514,16 @@ def _shared_code_batches(net: Inference, frames: np.ndarray, batch: int
             if given < n:
                 _give(here, (given, slot))
                 given += 1
-        ready = {0: (*_batch_codes(net, frames[:batch]), {})}
+        ready = {0: _batch_codes(net, frames[:batch])}
         for i in range(n):
             while i not in ready:
                 if given < n and not here.poll():
-                    ready[given] = (*_batch_codes(net, frames[given * batch : (given + 1) * batch]),
-                                    {})
+                    ready[given] = _batch_codes(net, frames[given * batch : (given + 1) * batch])
                     given += 1
                     continue
-                j, slot, first_classes, looks = _received(here)
-                ready[j] = (first_classes,
-                            slot_codes[slot, : min(batch, len(frames) - j * batch)].copy(), looks)
+                j, slot, first_classes = _received(here)
+                ready[j] = first_classes, slot_codes[slot, : min(batch, len(frames) - j * batch)
+                                                     ].copy()
                 if given < n:
                     _give(here, (given, slot))
                     given += 1
@@ -573,7 +549,7 @@ def _give(conn, job: tuple[int, int] | None) -> None:
         raise RuntimeError(HELPER_DIED) from None
 
 
-def _received(conn) -> tuple[int, int, np.ndarray, dict[int, list]]:
+def _received(conn) -> tuple[int, int, np.ndarray]:
     """The helper's next finished job; its failure raised here."""
     try:
         message = conn.recv()
@@ -587,23 +563,18 @@ def _received(conn) -> tuple[int, int, np.ndarray, dict[int, list]]:
 def _helper_main(net: Inference, frames: np.ndarray, batch: int, slot_codes: np.ndarray,
                  conn, parent_end) -> None:
     """The helper process: for each job (batch index, slot) until None, the batch's codes into
-    the slot, then (index, slot, first classes, hand blobs) back, the blobs (`HandSearch.look`)
-    of the frames whose codes show no hand (`_hand_missing`), which spares the reader that
-    search; a failure goes back as its traceback.
+    the slot, then (index, slot, first classes) back; a failure goes back as its traceback.
     It closes its copy of the parent's end of the pipe, so that it sees the end of input
     should the parent die, and leaves Ctrl-C to the parent (which stops it)."""
     parent_end.close()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         torch.set_num_threads(INFERENCE_THREADS)
-        hands = HandSearch(frames)
         while (job := conn.recv()) is not None:
             j, slot = job
             first_classes, codes = _batch_codes(net, frames[j * batch : (j + 1) * batch])
             slot_codes[slot, : len(codes)] = codes
-            looks = {j * batch + k: hands.look(j * batch + k)
-                     for k, code in enumerate(codes) if _hand_missing(code)}
-            conn.send((j, slot, first_classes, looks))
+            conn.send((j, slot, first_classes))
     except EOFError:  # the parent is gone
         pass
     except BaseException:

@@ -36,8 +36,7 @@ from observe.learned import (
     save_weights,
     train_segmenter,
 )
-from observe.pipeline import detect_all, detect_and_track, drop_learned_strays
-from observe.track import LEARNED_TRACKING, track
+from observe.pipeline import detect_all
 from world.demonstrator import demonstration_script
 from world.episode import run_episode
 from world.errors import ImitateError
@@ -192,22 +191,6 @@ def test_the_helper_process_changes_no_detection(hard_data, monkeypatch):
         assert torch.get_num_threads() == threads
         assert (sum(made_here) < len(frames)) == (cores == 2)
     assert len(frames) > (AHEAD_BATCHES + 1) * 2
-
-
-def test_tracking_the_detections_as_they_come_tracks_as_after_them(hard_data):
-    """`detect_and_track` on the learned path (the tracker fed while the network works) gives
-    the bins, detections and tracks of detecting every frame first and tracking after."""
-    _, episode, _ = hard_data
-    frames, camera, period = episode.frames, episode.camera, episode.frame_period_s
-    bins, dets, tracks, seconds = detect_and_track(frames, camera, period, "learned")
-    bins_after, dets_after = detect_all(frames, camera, "learned")
-    after = drop_learned_strays(track(dets_after, camera, period, bins_after, LEARNED_TRACKING),
-                                frames)
-    assert bins == bins_after and _same_detections(dets, dets_after)
-    assert tracks.n_tracks == after.n_tracks >= 3
-    assert np.array_equal(tracks.xy_px, after.xy_px, equal_nan=True)
-    assert np.array_equal(tracks.visible, after.visible) and tracks.colour == after.colour
-    assert seconds["detect"] > 0 and seconds["track"] > 0
 
 
 def test_a_failing_or_dying_helper_is_reported_and_none_is_left(hard_data, monkeypatch):
