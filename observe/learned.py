@@ -398,8 +398,8 @@ def classify(net: SegmenterNet, frames: np.ndarray, batch: int = BATCH_FRAMES) -
     threads = torch.get_num_threads()
     torch.set_num_threads(INFERENCE_THREADS)
     try:
-        ready = inference(net)
-        parts = [_classify_batch(ready, frames[a : a + batch])
+        prepared = inference(net)
+        parts = [_classify_batch(prepared, frames[a : a + batch])
                  for a in range(0, len(frames), batch)]
     finally:
         torch.set_num_threads(threads)
@@ -409,8 +409,7 @@ def classify(net: SegmenterNet, frames: np.ndarray, batch: int = BATCH_FRAMES) -
 
 def _classify_batch(net: Inference, frames: np.ndarray) -> Classified:
     """One batch's classes and margins; the reductions over the class planes run at quarter
-    resolution, before the sub-pixel shuffle, in few calls into torch (each takes the GIL,
-    which the detector's thread holds between its OpenCV calls)."""
+    resolution, before the sub-pixel shuffle, in few calls into torch."""
     h, w = frames.shape[1:3]
     shape = ((h + 1) // 2, (w + 1) // 2)
     with torch.inference_mode():
@@ -481,13 +480,13 @@ def _code_batches(net: SegmenterNet, frames: np.ndarray, batch: int, helper: boo
     threads = torch.get_num_threads()
     torch.set_num_threads(INFERENCE_THREADS)
     try:
-        ready = inference(net)
+        prepared = inference(net)
         starts = range(0, len(frames), batch)
         if not helper or len(starts) < 2:
             for a in starts:
-                yield a, *_batch_codes(ready, frames[a : a + batch])
+                yield a, *_batch_codes(prepared, frames[a : a + batch])
             return
-        yield from _shared_code_batches(ready, frames, batch)
+        yield from _shared_code_batches(prepared, frames, batch)
     finally:
         torch.set_num_threads(threads)
 
