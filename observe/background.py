@@ -13,7 +13,7 @@ offset between such blobs and the segmenter's hand where both are found.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import replace
 
 import cv2
@@ -29,7 +29,8 @@ HAND_MAX_SATURATION = 40.0  # ... and no more saturated than this (items are far
 HAND_AREA_PX = (40, 600)  # blob areas a hand can have
 HAND_GATE_PX = 40.0  # the blob must be this close to the hand's last position ...
 HAND_GATE_PER_FRAME_PX = 10.0  # ... plus this per frame since
-CALIBRATION_FRAMES = 24
+CALIBRATION_FRAMES = 24  # frames showing the hand that fix its offset from the blobs ...
+CALIBRATION_STEP = 8  # ... every this-many-th of the first ones
 
 
 def _fit_gain(grey: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
@@ -102,10 +103,9 @@ def _nearest(blobs, xy, gate_px):
 
 
 class HandSearch:
-    """The hand where the segmenter found none, in two steps so that the frames can be
-    searched as their detections come in (while the network works on later ones): `look(t)`
-    at frames without a hand, in any order, then `fill(detections)`; frames not looked at are
-    searched then. The background is made at the first search."""
+    """The hand where the segmenter found none. `stream` fills it in as detections come (while
+    the network works on later ones), each frame's as soon as it is final; `fill` does it for
+    a whole sequence. The background is made at the first search."""
 
     def __init__(self, frames: np.ndarray):
         self._frames = frames
@@ -127,32 +127,70 @@ class HandSearch:
         if (not any(a is not None and a.colour == "hand" for a in agents)
                 or all(a is not None for a in agents)):
             return detections
-        seen = [t for t, a in enumerate(agents) if a is not None]
-        step = max(1, len(seen) // CALIBRATION_FRAMES)
-        shifts = []
-        for t in seen[::step]:
-            blob = _nearest(self.look(t), agents[t].xy_px, HAND_GATE_PX)
-            if blob is not None:
-                shifts.append((agents[t].xy_px[0] - blob[0], agents[t].xy_px[1] - blob[1]))
-        dx, dy = np.median(shifts, axis=0) if shifts else (0.0, 0.0)
-        out = list(detections)
-        last, last_t = None, -1
-        for t, dets in enumerate(detections):
-            if dets.agent is not None:
-                last, last_t = dets.agent.xy_px, t
-                continue
-            if last is None:  # before the segmenter's first hand
-                ref, gap = agents[seen[0]].xy_px, seen[0] - t
-            else:
-                ref, gap = last, t - last_t
-            blob = _nearest(self.look(t), (ref[0] - dx, ref[1] - dy),
-                            HAND_GATE_PX + HAND_GATE_PER_FRAME_PX * gap)
-            if blob is None:
-                continue
-            xy = (blob[0] + float(dx), blob[1] + float(dy))
-            out[t] = replace(dets, agent=Detection("hand", "agent", xy, float("nan"),
-                                                   float(np.sqrt(blob[2])), float(blob[2]),
-                                                   blob[3]))
-            last, last_t = xy, t
-        return tuple(out)
+        return tuple(self.stream(detections))
 
+    def stream(self, detections: Iterable[FrameDetections]) -> Iterator[FrameDetections]:
+        """`fill` as the detections come, in order. The offset between the blobs and the
+        segmenter's hand is the median over every `CALIBRATION_STEP`-th of the first
+        `CALIBRATION_FRAMES * CALIBRATION_STEP` frames that show the hand, so a frame without
+        the hand waits until that many have come (or the input ends); a pusher scene's frames
+        do not wait."""
+        frames = iter(detections)
+        pending: list[tuple[int, FrameDetections]] = []
+        seen: list[tuple[int, tuple[float, float]]] = []
+        shift: tuple[float, float] | None = None
+        last: tuple[float, float] | None = None
+        last_t = -1
+
+        def release() -> Iterator[FrameDetections]:
+            nonlocal shift, last, last_t
+            for u, d in pending:
+                if d.agent is None and seen:
+                    shift = self._shift(seen) if shift is None else shift
+                    d = self._filled(u, d, shift, seen[0], last, last_t)
+                if d.agent is not None:
+                    last, last_t = d.agent.xy_px, u
+                yield d
+            pending.clear()
+
+        for t, dets in enumerate(frames):
+            if dets.agent is not None and dets.agent.colour != "hand":  # a pusher scene
+                yield from (d for _, d in pending)
+                yield dets
+                yield from frames
+                return
+            if dets.agent is not None:
+                seen.append((t, dets.agent.xy_px))
+            pending.append((t, dets))
+            if len(seen) >= CALIBRATION_FRAMES * CALIBRATION_STEP:
+                yield from release()
+        yield from release()
+
+    def _shift(self, seen: list[tuple[int, tuple[float, float]]]) -> tuple[float, float]:
+        """The median offset from the blobs to the segmenter's hand over the calibration
+        frames; none when no blob is found there."""
+        shifts = []
+        for t, (x, y) in seen[: CALIBRATION_FRAMES * CALIBRATION_STEP : CALIBRATION_STEP]:
+            blob = _nearest(self.look(t), (x, y), HAND_GATE_PX)
+            if blob is not None:
+                shifts.append((x - blob[0], y - blob[1]))
+        dx, dy = np.median(shifts, axis=0) if shifts else (0.0, 0.0)
+        return float(dx), float(dy)
+
+    def _filled(self, t: int, dets: FrameDetections, shift: tuple[float, float],
+                first: tuple[int, tuple[float, float]], last: tuple[float, float] | None,
+                last_t: int) -> FrameDetections:
+        """Frame t's detections (without a hand) with the blob nearest where the hand was last
+        (or, before the segmenter's first hand, where that one is) as the hand."""
+        if last is None:
+            ref, gap = first[1], first[0] - t
+        else:
+            ref, gap = last, t - last_t
+        dx, dy = shift
+        blob = _nearest(self.look(t), (ref[0] - dx, ref[1] - dy),
+                        HAND_GATE_PX + HAND_GATE_PER_FRAME_PX * gap)
+        if blob is None:
+            return dets
+        xy = (blob[0] + dx, blob[1] + dy)
+        return replace(dets, agent=Detection("hand", "agent", xy, float("nan"),
+                                             float(np.sqrt(blob[2])), float(blob[2]), blob[3]))
