@@ -11,8 +11,8 @@ from itertools import islice
 import cv2
 
 from observe.detect import detect_bins
-from observe.pipeline import detect_all, drop_learned_strays
-from observe.track import LEARNED_TRACKING, track
+from observe.pipeline import detect_and_track
+from observe.track import track
 from world.demonstrator import demonstration_script, run_demonstration
 from world.episode import run_episode
 from world.generate import generate_scene
@@ -40,9 +40,10 @@ def perception_fps(quick: bool) -> float:
 
 
 def perception_learned_fps(quick: bool) -> float:
-    """Frames/s of the learned path as `observe_frames` runs it (network and canonical
-    rendering in batches, most of them in a helper process, the detector reading them, the hand
-    found by background subtraction where the network missed it) plus tracking, over a
+    """Frames/s of the learned path as `observe_frames` runs it (`detect_and_track`: network
+    and canonical rendering in batches, most of them in a helper process, the detector reading
+    them, the hand found by background subtraction where the network missed it, the tracker
+    taking each frame's detections as they come), over a
     `hard` demonstration's frames: two cores (`taskset -c 0` gives the one-core figure); best
     of 3 runs (1 when quick, on its first frames)."""
     import torch
@@ -59,8 +60,6 @@ def perception_learned_fps(quick: bool) -> float:
     best = 0.0
     for _ in range(1 if quick else 3):
         start = time.perf_counter()
-        bins, detections = detect_all(frames, episode.camera, "learned")
-        drop_learned_strays(track(detections, episode.camera, episode.frame_period_s, bins,
-                                  LEARNED_TRACKING), frames)
+        detect_and_track(frames, episode.camera, episode.frame_period_s, "learned")
         best = max(best, len(frames) / (time.perf_counter() - start))
     return best

@@ -1,7 +1,7 @@
 """A learned segmenter (torch): camera frames -> per-pixel classes -> a canonical rendering in
 the renderer's own flat colours, which the classic detector then reads as a clean frame (as
-colour codes, `observe.detect.CodeDetector`; on two cores a forked helper process makes most
-batches' renderings).
+colour codes, `observe.detect.CodeDetector`; on two cores a forked helper process makes and
+reads most batches' renderings).
 
 The network tells figure from ground (object, ball marker, hand palm and fingers, pusher, bin
 fill, background); an object pixel's colour is the palette hue of the box-filtered frame
@@ -25,10 +25,11 @@ import math
 import mmap
 import multiprocessing as mp
 import os
+import pickle
 import signal
 import traceback
 from collections.abc import Iterator
-from contextlib import closing
+from contextlib import closing, contextmanager
 from dataclasses import asdict, dataclass
 from importlib import resources
 from pathlib import Path
@@ -62,7 +63,9 @@ VERSION = 1
 DEFAULT_WEIGHTS = "segmenter.pt"
 MIN_EPISODES = len(TASKS)
 BATCH_FRAMES = 16  # fastest per frame on this CPU; fewer calls into torch per frame
-AHEAD_BATCHES = 8  # batches handed to the helper process at once (their codes: 13 MB shared)
+READING_SAMPLES = 8  # frames that decide how an episode's codes are read (`Reading`)
+HELPER_SLOTS = 4  # batches the helper process may have made before this one takes them
+SLOT_BYTES = 4 << 20  # room for one batch's detections, pickled (about 0.2 MB)
 # Torch's own threads: the network's 16-channel convolutions are too small to split across
 # threads (a second costs more CPU than it saves); the second core runs a helper process
 # beside the detector instead (`detect_learned`).
@@ -431,28 +434,29 @@ def usable_cores() -> int:
 def detect_learned(net: SegmenterNet, frames: np.ndarray, camera: CameraModel,
                    batch: int = BATCH_FRAMES
                    ) -> tuple[tuple[BinObservation, ...], tuple[FrameDetections, ...]]:
-    """Bins and per-frame detections of (T, H, W, 3) frames through the segmenter, the hand
-    added by background subtraction where the network missed it (`HandSearch`): batches of
-    `batch` frames are classified and rendered as canonical codes (`_code_batches`, here and,
-    on two cores, in a helper process too) while this process reads them in order and, once a
-    hand has been seen, searches the frames without one."""
-    out: list[FrameDetections] = []
-    hands = HandSearch(frames)
-    hand_seen = False
-    with closing(_code_batches(net, frames, batch, _helper_possible())) as batches:
-        for a, first_classes, codes in batches:
-            if a == 0:
-                bins = bins_from_classes(first_classes, frames[:15], camera)
-                read = _code_reader(codes[0])
-            for k, code in enumerate(codes):
-                dets = read(code)
-                out.append(dets)
-                if dets.agent is None:
-                    if hand_seen:
-                        hands.look(a + k)
-                elif dets.agent.colour == "hand":
-                    hand_seen = True
-    return bins, hands.fill(tuple(out))
+    """Bins and per-frame detections of (T, H, W, 3) frames through the segmenter
+    (`learned_detections`, all of them)."""
+    with learned_detections(net, frames, camera, batch) as (bins, stream):
+        return bins, tuple(stream)
+
+
+@contextmanager
+def learned_detections(net: SegmenterNet, frames: np.ndarray, camera: CameraModel,
+                       batch: int = BATCH_FRAMES
+                       ) -> Iterator[tuple[tuple[BinObservation, ...],
+                                           Iterator[FrameDetections]]]:
+    """Bins and a stream of the per-frame detections of (T, H, W, 3) frames through the
+    segmenter, the hand added by background subtraction where the network missed it
+    (`HandSearch.stream`): batches of `batch` frames are classified, rendered as canonical
+    codes and read (`_detection_batches`, here and, on two cores, in a helper process too),
+    so that a consumer of the stream (the tracker) works while the helper makes later ones.
+    Leaving the context stops the helper."""
+    with closing(_detection_batches(net, frames, batch, _helper_possible())) as batches:
+        first = next(batches)
+        bins = bins_from_classes(first[1], frames[:15], camera)
+        detections = (d for _, _, batch_detections in itertools.chain([first], batches)
+                      for d in batch_detections)
+        yield bins, HandSearch(frames).stream(detections)
 
 
 def _helper_possible() -> bool:
@@ -462,70 +466,71 @@ def _helper_possible() -> bool:
             and "fork" in mp.get_all_start_methods())
 
 
-def _batch_codes(net: Inference, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """One batch's first classes (half resolution) and canonical codes (B, H, W)."""
+def _batch_detections(net: Inference, frames: np.ndarray, reading: Reading
+                      ) -> tuple[np.ndarray, tuple[FrameDetections, ...]]:
+    """One batch's first classes (half resolution) and the detections in its frames' canonical
+    codes, read by a reader of its own (`_code_reader`), so that a batch's detections depend
+    on its frames and the episode's `reading` only, whichever process reads them."""
     seen = _classify_batch(net, frames)
-    return seen.classes[0], np.stack([canonical_codes(seen, k, f)
-                                      for k, f in enumerate(frames)])
+    read = _code_reader(reading)
+    return seen.classes[0], tuple(read(canonical_codes(seen, k, f))
+                                  for k, f in enumerate(frames))
 
 
-def _code_batches(net: SegmenterNet, frames: np.ndarray, batch: int, helper: bool
-                  ) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
-    """(first frame, its classes, canonical codes) of each batch of `batch` frames, in order.
-    With `helper` a forked process shares the batches: this one hands it up to
-    `AHEAD_BATCHES` of them (each into a slot of memory both share) and takes the next one
-    itself whenever the one it needs is not ready; else all are done here. Torch runs on one
-    thread either way (`INFERENCE_THREADS`; the caller's setting is restored). A batch's
-    codes are the same whoever makes them, and so are the outputs."""
+def _detection_batches(net: SegmenterNet, frames: np.ndarray, batch: int, helper: bool
+                       ) -> Iterator[tuple[int, np.ndarray, tuple[FrameDetections, ...]]]:
+    """(first frame, its classes, detections) of each batch of `batch` frames, in order, all
+    read alike (`episode_reading`). With `helper` a forked process shares the batches
+    (`_shared_detection_batches`); else all are made here. Torch runs on one thread either way
+    (`INFERENCE_THREADS`; the caller's setting is restored). A batch's detections are the same
+    whoever makes them, and so are the outputs."""
     threads = torch.get_num_threads()
     torch.set_num_threads(INFERENCE_THREADS)
     try:
         prepared = inference(net)
+        reading = episode_reading(prepared, frames)
         starts = range(0, len(frames), batch)
         if not helper or len(starts) < 2:
             for a in starts:
-                yield a, *_batch_codes(prepared, frames[a : a + batch])
+                yield a, *_batch_detections(prepared, frames[a : a + batch], reading)
             return
-        yield from _shared_code_batches(prepared, frames, batch)
+        yield from _shared_detection_batches(prepared, frames, batch, reading)
     finally:
         torch.set_num_threads(threads)
 
 
-def _shared_code_batches(net: Inference, frames: np.ndarray, batch: int
-                         ) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
-    """`_code_batches` with a forked helper process (see there). Jobs go to the helper as
-    (batch index, slot) over a pipe and come back the same way once its codes are in the
-    slot; the codes are copied out and the slot handed out again at once."""
+def _shared_detection_batches(net: Inference, frames: np.ndarray, batch: int,
+                              reading: Reading
+                              ) -> Iterator[tuple[int, np.ndarray, tuple[FrameDetections, ...]]]:
+    """`_detection_batches` with a forked helper process (see there). Each process claims the
+    next batch to make from a counter they share (`_claim`), so that neither waits for the
+    other but on the last one. The helper pickles its batches into slots of memory they share
+    (a pipe would hold it up until this process reads) and says so over a pipe; this process
+    takes them in whenever it looks for a batch and hands the slot back at once."""
     n = -(-len(frames) // batch)
-    h, w = frames.shape[1:3]
-    slots = min(AHEAD_BATCHES, n)
-    shared = mmap.mmap(-1, slots * batch * h * w)  # anonymous and shared with the child
-    slot_codes = np.frombuffer(shared, np.uint8).reshape(slots, batch, h, w)
     ctx = mp.get_context("fork")
+    claimed = ctx.Value("q", 1)  # batch 0 is made here, first: the bins come from it
+    shared = mmap.mmap(-1, HELPER_SLOTS * SLOT_BYTES)  # anonymous and shared with the child
     here, there = ctx.Pipe()
-    helper = ctx.Process(target=_helper_main, args=(net, frames, batch, slot_codes,
-                                                    there, here), daemon=True)
+    helper = ctx.Process(target=_helper_main, daemon=True,
+                         args=(net, frames, batch, reading, claimed, shared, there, here))
     helper.start()
     there.close()
     try:
-        given = 1  # batch 0 is made here, first: the bins and the reader come from it
-        for slot in range(slots):
-            if given < n:
-                _give(here, (given, slot))
-                given += 1
-        ready = {0: _batch_codes(net, frames[:batch])}
+        for slot in range(HELPER_SLOTS):
+            _give(here, slot)
+        ready = {0: _batch_detections(net, frames[:batch], reading)}
         for i in range(n):
             while i not in ready:
-                if given < n and not here.poll():
-                    ready[given] = _batch_codes(net, frames[given * batch : (given + 1) * batch])
-                    given += 1
+                if not here.poll() and (k := _claim(claimed, n)) is not None:
+                    ready[k] = _batch_detections(net, frames[k * batch : (k + 1) * batch],
+                                                 reading)
                     continue
-                j, slot, first_classes = _received(here)
-                ready[j] = first_classes, slot_codes[slot, : min(batch, len(frames) - j * batch)
-                                                     ].copy()
-                if given < n:
-                    _give(here, (given, slot))
-                    given += 1
+                j, slot, message = _received(here)
+                at = slot * SLOT_BYTES
+                ready[j] = pickle.loads(shared[at : at + message] if isinstance(message, int)
+                                        else message)
+                _give(here, slot)
             yield i * batch, *ready.pop(i)
         _give(here, None)
         helper.join()
@@ -534,22 +539,35 @@ def _shared_code_batches(net: Inference, frames: np.ndarray, batch: int
             helper.kill()
             helper.join()
         here.close()
+        shared.close()
+
+
+def _claim(claimed, n: int) -> int | None:
+    """The next batch to make, counted in `claimed` (shared by the two processes), or None
+    once all `n` are."""
+    with claimed.get_lock():
+        k = claimed.value
+        if k >= n:
+            return None
+        claimed.value = k + 1
+    return k
 
 
 HELPER_DIED = ("the segmenter's helper process died before it finished (killed, or out of "
                "memory?); run again, or on one core (`taskset -c 0`)")
 
 
-def _give(conn, job: tuple[int, int] | None) -> None:
-    """Hand the helper a job (or None: stop)."""
+def _give(conn, slot: int | None) -> None:
+    """Hand the helper a free slot (or None: stop)."""
     try:
-        conn.send(job)
+        conn.send(slot)
     except OSError:
         raise RuntimeError(HELPER_DIED) from None
 
 
-def _received(conn) -> tuple[int, int, np.ndarray]:
-    """The helper's next finished job; its failure raised here."""
+def _received(conn) -> tuple[int, int, int | bytes]:
+    """The helper's next batch: (batch index, slot, the pickle's length in the slot or, should
+    it not fit, the pickle itself); its failure raised here."""
     try:
         message = conn.recv()
     except (EOFError, OSError):
@@ -559,21 +577,30 @@ def _received(conn) -> tuple[int, int, np.ndarray]:
     return message
 
 
-def _helper_main(net: Inference, frames: np.ndarray, batch: int, slot_codes: np.ndarray,
-                 conn, parent_end) -> None:
-    """The helper process: for each job (batch index, slot) until None, the batch's codes into
-    the slot, then (index, slot, first classes) back; a failure goes back as its traceback.
-    It closes its copy of the parent's end of the pipe, so that it sees the end of input
-    should the parent die, and leaves Ctrl-C to the parent (which stops it)."""
+def _helper_main(net: Inference, frames: np.ndarray, batch: int, reading: Reading, claimed,
+                 shared: mmap.mmap, conn, parent_end) -> None:
+    """The helper process: for each free slot it is handed, until None, the next batch it
+    claims, its first classes and detections pickled into the slot, then (index, slot,
+    length) back (the pickle itself instead of its length should it not fit); a failure goes
+    back as its traceback. It closes its copy of the parent's end of the pipe, so that it
+    sees the end of input should the parent die, and leaves Ctrl-C to the parent (which stops
+    it)."""
     parent_end.close()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    n = -(-len(frames) // batch)
     try:
         torch.set_num_threads(INFERENCE_THREADS)
-        while (job := conn.recv()) is not None:
-            j, slot = job
-            first_classes, codes = _batch_codes(net, frames[j * batch : (j + 1) * batch])
-            slot_codes[slot, : len(codes)] = codes
-            conn.send((j, slot, first_classes))
+        while (slot := conn.recv()) is not None:
+            if (j := _claim(claimed, n)) is None:
+                continue
+            made = pickle.dumps(
+                _batch_detections(net, frames[j * batch : (j + 1) * batch], reading),
+                protocol=pickle.HIGHEST_PROTOCOL)
+            if len(made) <= SLOT_BYTES:
+                shared[slot * SLOT_BYTES : slot * SLOT_BYTES + len(made)] = made
+                conn.send((j, slot, len(made)))
+            else:
+                conn.send((j, slot, made))
     except EOFError:  # the parent is gone
         pass
     except BaseException:
@@ -693,15 +720,38 @@ def canonical_codes(seen: Classified, t: int, frame: np.ndarray) -> np.ndarray:
     return code
 
 
-def _code_reader(first: np.ndarray):
-    """A function (codes of a frame) -> its detections, for an episode whose first frame's
-    codes are `first`. Renderings are clean, so the detector reads their codes directly
-    (`CodeDetector`); should the first look noisy to the detector, which would median-filter
-    it, it reads the RGB renderings instead."""
-    if is_noisy(_code_rgb(first)):
-        rgb = IncrementalDetector()
-        return lambda code: rgb.detect(_code_rgb(code))
-    return CodeDetector(CODE_RGB).detect
+@dataclass(frozen=True)
+class Reading:
+    """How an episode's canonical codes are read, decided once for the whole episode so that
+    every batch is read alike: as codes, or as RGB renderings should they look noisy to the
+    detector (which would median-filter them); and the agent it looks for ('hand',
+    'pusher', or None for either)."""
+
+    noisy: bool
+    agent_kind: str | None
+
+
+def episode_reading(net: Inference, frames: np.ndarray) -> Reading:
+    """The `Reading` of (T, H, W, 3) frames, from `READING_SAMPLES` of them spread over the
+    episode: noisy if the first one's rendering looks so, the agent the one whose classes
+    (palm and fingers, or pusher) cover more of them (neither if none shows)."""
+    sample = np.unique(np.linspace(0, len(frames) - 1, READING_SAMPLES).round().astype(int))
+    seen = _classify_batch(net, frames[sample])
+    counts = np.bincount(seen.classes.ravel(), minlength=len(CLASSES))
+    hand, pusher = int(counts[PALM] + counts[FINGER]), int(counts[PUSHER])
+    kind = None if hand == pusher else "hand" if hand > pusher else "pusher"
+    return Reading(is_noisy(canonical(seen, 0, frames[0])), kind)
+
+
+def _code_reader(reading: Reading):
+    """A function (codes of a frame) -> its detections. Renderings are clean, so the detector
+    reads their codes directly (`CodeDetector`); should they look noisy to it, it reads the
+    RGB renderings instead (`Reading`)."""
+    detector = IncrementalDetector() if reading.noisy else CodeDetector(CODE_RGB)
+    detector.agent_kind = reading.agent_kind
+    if reading.noisy:
+        return lambda code: detector.detect(_code_rgb(code))
+    return detector.detect
 
 
 STILL_PX = 3.0  # a track whose points all lie this close to their median never moved

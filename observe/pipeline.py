@@ -149,6 +149,50 @@ def drop_learned_strays(tracks: Tracks, frames: np.ndarray) -> Tracks:
     return drop_floating_rests(kept)
 
 
+def detect_and_track(frames: np.ndarray, camera: CameraModel, frame_period_s: float,
+                     perception: str, weights: Path | None = None
+                     ) -> tuple[tuple[BinObservation, ...], tuple[FrameDetections, ...], Tracks,
+                                dict[str, float]]:
+    """Bins, detections, tracks and the seconds spent detecting and tracking (`detect` and
+    `track`), by `perception` ('classic' or 'learned'). On the learned path the tracker takes
+    each frame's detections as they come (`observe.learned.learned_detections`), while the
+    network works on later frames, and the tracks are less the strays
+    (`drop_learned_strays`)."""
+    seconds = {"detect": 0.0, "track": 0.0}
+    start = time.perf_counter()
+    if perception == "classic":
+        bins, detections = detect_classic(frames, camera)
+        seconds["detect"], start = _lap(start)
+        tracks = track(detections, camera, frame_period_s, bins)
+        seconds["track"], _ = _lap(start)
+        return bins, detections, tracks, seconds
+    from observe.learned import learned_detections, load_weights
+
+    net = load_weights(weights, frames.shape[2], frames.shape[1])
+    kept: list[FrameDetections] = []
+    with learned_detections(net, frames, camera) as (bins, stream):
+        seconds["detect"] = time.perf_counter() - start  # the weights and the first batch
+        tracks = track(_timed(stream, kept, seconds), camera, frame_period_s, bins,
+                       LEARNED_TRACKING)
+    tracks = drop_learned_strays(tracks, frames)
+    seconds["track"] = time.perf_counter() - start - seconds["detect"]
+    return bins, tuple(kept), tracks, seconds
+
+
+def _timed(stream: Iterator[FrameDetections], kept: list[FrameDetections],
+           seconds: dict[str, float]) -> Iterator[FrameDetections]:
+    """The stream's detections, each kept in `kept` and the time spent making it added to
+    `seconds["detect"]`."""
+    while True:
+        start = time.perf_counter()
+        dets = next(stream, None)
+        seconds["detect"] += time.perf_counter() - start
+        if dets is None:
+            return
+        kept.append(dets)
+        yield dets
+
+
 def check_frames(frames: np.ndarray, camera: CameraModel) -> None:
     """Frames perception can read: (T, H, W, 3) uint8 RGB, large enough, the camera's size."""
     if not (isinstance(frames, np.ndarray) and frames.ndim == 4 and frames.shape[0] > 0
@@ -175,12 +219,10 @@ def observe_frames(frames: np.ndarray, camera: CameraModel, frame_period_s: floa
     `perception` picks the segmentation (`PERCEPTION`); `weights` the learned one's file
     (default: the shipped weights)."""
     check_frames(frames, camera)
-    seconds: dict[str, float] = {}
-    start = time.perf_counter()
     chosen = choose_perception(frames[0], perception)
-    bins, detections = detect_all(frames, camera, chosen, weights)
-    seconds["detect"], start = _lap(start)
-    return _observed(bins, detections, camera, frame_period_s, seconds, start, chosen, frames)
+    bins, detections, tracks, seconds = detect_and_track(frames, camera, frame_period_s, chosen,
+                                                         weights)
+    return _observed(bins, detections, tracks, camera, seconds, chosen)
 
 
 def observe_stream(frames: Iterable[np.ndarray], camera: CameraModel, frame_period_s: float
@@ -199,26 +241,23 @@ def observe_stream(frames: Iterable[np.ndarray], camera: CameraModel, frame_peri
     if not detections:
         raise ImitateError("the frame stream is empty; perception needs at least one frame")
     seconds["detect"], start = _lap(start)
-    return _observed(bins, detections, camera, frame_period_s, seconds, start, "classic")
+    tracks = track(detections, camera, frame_period_s, bins)
+    seconds["track"], _ = _lap(start)
+    return _observed(bins, detections, tracks, camera, seconds, "classic")
 
 
 def _observed(bins: tuple[BinObservation, ...], detections: tuple[FrameDetections, ...],
-              camera: CameraModel, frame_period_s: float, seconds: dict[str, float],
-              start: float, chosen: str, frames: np.ndarray | None = None) -> Observation:
-    """The stages after detection: tracks (less still decoys on the learned path, which reads
-    `frames`), fluents, segments, the demonstration model."""
-    learned = chosen == "learned"
-    tracks = track(detections, camera, frame_period_s, bins,
-                   LEARNED_TRACKING if learned else None)
-    if learned:
-        tracks = drop_learned_strays(tracks, frames)
+              tracks: Tracks, camera: CameraModel, seconds: dict[str, float], chosen: str
+              ) -> Observation:
+    """The stages after tracking (`seconds` has detection's and tracking's): fluents,
+    segments, the demonstration model."""
     if not tracks.track_ids:
         raise ImitateError(
             f"no object was found in the {len(detections)} frames of {camera.width_px}x"
             f"{camera.height_px} px: perception needs items in view; observe frames of a scene "
             "with items, e.g. a recording written by `imitate demo`"
         )
-    seconds["track"], start = _lap(start)
+    start = time.perf_counter()
     fluents = fluents_from_tracks(tracks)
     seconds["fluents"], start = _lap(start)
     segments = segment_fluents(fluents)

@@ -15,11 +15,12 @@ from imitate.cli import main
 from observe.background import HandSearch
 from observe.detect import CodeDetector, IncrementalDetector
 from observe.learned import (
-    AHEAD_BATCHES,
     BIN,
     CLASSES,
     CODE_RGB,
+    HELPER_SLOTS,
     OBJECT,
+    Reading,
     TrainConfig,
     TrainingSet,
     WeightsError,
@@ -31,12 +32,14 @@ from observe.learned import (
     classify,
     default_weights_path,
     detect_learned,
+    episode_reading,
     inference,
     load_weights,
     save_weights,
     train_segmenter,
 )
-from observe.pipeline import detect_all
+from observe.pipeline import detect_all, detect_and_track, drop_learned_strays
+from observe.track import LEARNED_TRACKING, track
 from world.demonstrator import demonstration_script
 from world.episode import run_episode
 from world.errors import ImitateError
@@ -159,11 +162,11 @@ def test_the_detector_reads_the_codes_as_it_reads_the_rgb_rendering(hard_data):
 
 
 def test_the_helper_process_changes_no_detection(hard_data, monkeypatch):
-    """On two cores a forked helper process makes most batches' codes and the hand is
+    """On two cores a forked helper process makes and reads most batches and the hand is
     searched for as detections come: the bins and detections equal those of classifying
-    every frame first, reading them after and filling in the hand last, for any batch size
-    (more batches than the helper is handed at once), and on one core; torch's thread count
-    is the caller's after."""
+    every frame first, reading each batch's codes with a reader of its own after and filling
+    in the hand last, for any batch size (more batches than the helper may hold made), and on
+    one core; torch's thread count is the caller's after."""
     import observe.learned
 
     _, episode, _ = hard_data
@@ -171,18 +174,20 @@ def test_the_helper_process_changes_no_detection(hard_data, monkeypatch):
     net = load_weights(None, 400, 250)
     threads = torch.get_num_threads()
     made_here: list[int] = []
-    batch_codes = observe.learned._batch_codes
+    batch_detections = observe.learned._batch_detections
 
-    def counted(net, batch_frames):
+    def counted(net, batch_frames, noisy):
         made_here.append(len(batch_frames))  # the helper's calls count in its own memory
-        return batch_codes(net, batch_frames)
+        return batch_detections(net, batch_frames, noisy)
 
-    monkeypatch.setattr(observe.learned, "_batch_codes", counted)
+    monkeypatch.setattr(observe.learned, "_batch_detections", counted)
     for cores, batch in ((2, 2), (2, 3), (1, 8)):
         monkeypatch.setattr(observe.learned, "usable_cores", lambda n=cores: n)
         seen = classify(net, frames, batch)
-        read_codes = CodeDetector(CODE_RGB)
-        one = HandSearch(frames).fill(tuple(read_codes.detect(canonical_codes(seen, t, f))
+        read = [CodeDetector(CODE_RGB) for _ in range(0, len(frames), batch)]
+        for reader in read:
+            reader.agent_kind = "hand"  # `episode_reading`'s, tested below
+        one = HandSearch(frames).fill(tuple(read[t // batch].detect(canonical_codes(seen, t, f))
                                             for t, f in enumerate(frames)))
         made_here.clear()
         bins, dets = detect_learned(net, frames, camera, batch)
@@ -190,7 +195,34 @@ def test_the_helper_process_changes_no_detection(hard_data, monkeypatch):
         assert _same_detections(dets, one)
         assert torch.get_num_threads() == threads
         assert (sum(made_here) < len(frames)) == (cores == 2)
-    assert len(frames) > (AHEAD_BATCHES + 1) * 2
+    assert len(frames) > (HELPER_SLOTS + 1) * 2
+
+
+def test_tracking_the_detections_as_they_come_tracks_as_after_them(hard_data):
+    """`detect_and_track` on the learned path (the tracker fed while the network works) gives
+    the bins, detections and tracks of detecting every frame first and tracking after."""
+    _, episode, _ = hard_data
+    frames, camera, period = episode.frames, episode.camera, episode.frame_period_s
+    bins, dets, tracks, seconds = detect_and_track(frames, camera, period, "learned")
+    bins_after, dets_after = detect_all(frames, camera, "learned")
+    after = drop_learned_strays(track(dets_after, camera, period, bins_after, LEARNED_TRACKING),
+                                frames)
+    assert bins == bins_after and _same_detections(dets, dets_after)
+    assert tracks.n_tracks == after.n_tracks >= 3
+    assert np.array_equal(tracks.xy_px, after.xy_px, equal_nan=True)
+    assert np.array_equal(tracks.visible, after.visible) and tracks.colour == after.colour
+    assert seconds["detect"] > 0 and seconds["track"] > 0
+
+
+def test_an_episode_is_read_as_codes_for_the_agent_its_frames_show(hard_data):
+    """`episode_reading`: a hard demonstration's codes are clean (read as codes) and show the
+    hand; frames of bare sky show no agent, so either is looked for."""
+    _, episode, _ = hard_data
+    net = inference(load_weights(None, 400, 250))
+    assert episode_reading(net, episode.frames) == Reading(noisy=False, agent_kind="hand")
+    sky = np.empty_like(episode.frames[:20])
+    sky[:] = CODE_RGB[0]
+    assert episode_reading(net, sky) == Reading(noisy=False, agent_kind=None)
 
 
 def test_a_failing_or_dying_helper_is_reported_and_none_is_left(hard_data, monkeypatch):
@@ -206,26 +238,26 @@ def test_a_failing_or_dying_helper_is_reported_and_none_is_left(hard_data, monke
     net = load_weights(None, 400, 250)
     monkeypatch.setattr(observe.learned, "usable_cores", lambda: 2)
     here = os.getpid()
-    batch_codes = observe.learned._batch_codes
+    batch_detections = observe.learned._batch_detections
 
     def failing(how):
-        def make(net, batch_frames):
+        def make(net, batch_frames, noisy):
             if os.getpid() != here:
                 if how == "raise":
                     raise ValueError("a batch the helper cannot make")
                 os._exit(3)
-            return batch_codes(net, batch_frames)
+            return batch_detections(net, batch_frames, noisy)
         return make
 
-    monkeypatch.setattr(observe.learned, "_batch_codes", failing("raise"))
+    monkeypatch.setattr(observe.learned, "_batch_detections", failing("raise"))
     with pytest.raises(RuntimeError, match="helper process failed(.|\\n)*ValueError: a batch"):
         detect_learned(net, frames, camera, 4)
-    monkeypatch.setattr(observe.learned, "_batch_codes", failing("die"))
+    monkeypatch.setattr(observe.learned, "_batch_detections", failing("die"))
     with pytest.raises(RuntimeError, match="helper process died"):
         detect_learned(net, frames, camera, 4)
     assert multiprocessing.active_children() == []
-    monkeypatch.setattr(observe.learned, "_batch_codes", batch_codes)
-    batches = observe.learned._code_batches(net, frames, 4, helper=True)
+    monkeypatch.setattr(observe.learned, "_batch_detections", batch_detections)
+    batches = observe.learned._detection_batches(net, frames, 4, helper=True)
     assert next(batches)[0] == 0 and len(multiprocessing.active_children()) == 1
     batches.close()
     assert multiprocessing.active_children() == []
