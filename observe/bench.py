@@ -40,12 +40,12 @@ def perception_fps(quick: bool) -> float:
 
 
 def perception_learned_fps(quick: bool) -> float:
-    """Frames/s of the learned path as `observe_frames` runs it (`detect_and_track`: network
-    and canonical rendering in batches, most of them in a helper process, the detector reading
-    them, the hand found by background subtraction where the network missed it, the tracker
-    taking each frame's detections as they come), over a
-    `hard` demonstration's frames: two cores (`taskset -c 0` gives the one-core figure); best
-    of 3 runs (1 when quick, on its first frames)."""
+    """Frames/s of the learned path as `observe_frames` runs it (`detect_and_track`: the
+    network, the canonical rendering and the detector reading it in batches, which a helper
+    process shares; the hand found by background subtraction where the network missed it; the
+    tracker taking each frame's detections as they come), over a `hard` demonstration's
+    frames: two cores (`taskset -c 0` gives the one-core figure); best of 3 runs (1 when
+    quick, on its first frames)."""
     import torch
 
     cv2.setNumThreads(1)
