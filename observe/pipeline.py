@@ -8,8 +8,10 @@ least a third of an object is visible, behaviour labels per frame), never a live
 
 from __future__ import annotations
 
+import gc
 import time
 from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -170,13 +172,28 @@ def detect_and_track(frames: np.ndarray, camera: CameraModel, frame_period_s: fl
 
     net = load_weights(weights, frames.shape[2], frames.shape[1])
     kept: list[FrameDetections] = []
-    with learned_detections(net, frames, camera) as (bins, stream):
+    with _no_gc(), learned_detections(net, frames, camera) as (bins, stream):
         seconds["detect"] = time.perf_counter() - start  # the weights and the first batch
         tracks = track(_timed(stream, kept, seconds), camera, frame_period_s, bins,
                        LEARNED_TRACKING)
     tracks = drop_learned_strays(tracks, frames)
     seconds["track"] = time.perf_counter() - start - seconds["detect"]
     return bins, tuple(kept), tracks, seconds
+
+
+@contextmanager
+def _no_gc() -> Iterator[None]:
+    """The garbage collector paused (and restored after): while the tracker and the reader take
+    turns, its passes over the growing heap of detections cost the learned path about a tenth
+    of its time (8 of 8 alternating pairs); nothing there needs it, as reference counting frees
+    the detections and the tracker's state (no reference cycles)."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
 
 
 def _timed(stream: Iterator[FrameDetections], kept: list[FrameDetections],
