@@ -186,7 +186,7 @@ def _no_gc() -> Iterator[None]:
     """The garbage collector paused (and restored after): while the tracker and the reader take
     turns, its passes over the growing heap of detections cost the learned path about a tenth
     of its time (8 of 8 alternating pairs); nothing there needs it, as reference counting frees
-    the detections and the tracker's state (no reference cycles)."""
+    the detections and the tracker's state (a collection after a run finds 8 objects)."""
     enabled = gc.isenabled()
     gc.disable()
     try:

@@ -3,6 +3,7 @@ checked on load, the shipped weights on a hard frame, and the command line's bad
 
 from __future__ import annotations
 
+import gc
 import itertools
 from dataclasses import replace
 from pathlib import Path
@@ -204,6 +205,7 @@ def test_tracking_the_detections_as_they_come_tracks_as_after_them(hard_data):
     _, episode, _ = hard_data
     frames, camera, period = episode.frames, episode.camera, episode.frame_period_s
     bins, dets, tracks, seconds = detect_and_track(frames, camera, period, "learned")
+    assert gc.isenabled()  # paused while detecting and tracking, not after
     bins_after, dets_after = detect_all(frames, camera, "learned")
     after = drop_learned_strays(track(dets_after, camera, period, bins_after, LEARNED_TRACKING),
                                 frames)
