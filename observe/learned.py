@@ -68,7 +68,7 @@ HELPER_SLOTS = 4  # batches the helper process may have made before this one tak
 SLOT_BYTES = 4 << 20  # room for one batch's detections, pickled (about 0.2 MB)
 # Torch's own threads: the network's 16-channel convolutions are too small to split across
 # threads (a second costs more CPU than it saves); the second core runs a helper process
-# beside the detector instead (`detect_learned`).
+# beside the caller instead (`_shared_detection_batches`).
 INFERENCE_THREADS = 1
 HUE_BLUR_PX = 5  # box filter before reading an object pixel's hue: noise averages out
 # The colour each class is painted with in the canonical rendering; object pixels take the
@@ -513,7 +513,7 @@ def _shared_detection_batches(net: Inference, frames: np.ndarray, batch: int,
     shared = mmap.mmap(-1, HELPER_SLOTS * SLOT_BYTES)  # anonymous and shared with the child
     here, there = ctx.Pipe()
     helper = ctx.Process(target=_helper_main, daemon=True,
-                         args=(net, frames, batch, reading, claimed, shared, there, here))
+                         args=(net, frames, batch, n, reading, claimed, shared, there, here))
     helper.start()
     there.close()
     try:
@@ -577,17 +577,16 @@ def _received(conn) -> tuple[int, int, int | bytes]:
     return message
 
 
-def _helper_main(net: Inference, frames: np.ndarray, batch: int, reading: Reading, claimed,
-                 shared: mmap.mmap, conn, parent_end) -> None:
-    """The helper process: for each free slot it is handed, until None, the next batch it
-    claims, its first classes and detections pickled into the slot, then (index, slot,
+def _helper_main(net: Inference, frames: np.ndarray, batch: int, n: int, reading: Reading,
+                 claimed, shared: mmap.mmap, conn, parent_end) -> None:
+    """The helper process: for each free slot it is handed, until None, the next of the `n`
+    batches it claims, its first classes and detections pickled into the slot, then (index, slot,
     length) back (the pickle itself instead of its length should it not fit); a failure goes
     back as its traceback. It closes its copy of the parent's end of the pipe, so that it
     sees the end of input should the parent die, and leaves Ctrl-C to the parent (which stops
     it)."""
     parent_end.close()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    n = -(-len(frames) // batch)
     try:
         torch.set_num_threads(INFERENCE_THREADS)
         while (slot := conn.recv()) is not None:

@@ -177,9 +177,9 @@ def test_the_helper_process_changes_no_detection(hard_data, monkeypatch):
     made_here: list[int] = []
     batch_detections = observe.learned._batch_detections
 
-    def counted(net, batch_frames, noisy):
+    def counted(net, batch_frames, reading):
         made_here.append(len(batch_frames))  # the helper's calls count in its own memory
-        return batch_detections(net, batch_frames, noisy)
+        return batch_detections(net, batch_frames, reading)
 
     monkeypatch.setattr(observe.learned, "_batch_detections", counted)
     for cores, batch in ((2, 2), (2, 3), (1, 8)):
@@ -243,12 +243,12 @@ def test_a_failing_or_dying_helper_is_reported_and_none_is_left(hard_data, monke
     batch_detections = observe.learned._batch_detections
 
     def failing(how):
-        def make(net, batch_frames, noisy):
+        def make(net, batch_frames, reading):
             if os.getpid() != here:
                 if how == "raise":
                     raise ValueError("a batch the helper cannot make")
                 os._exit(3)
-            return batch_detections(net, batch_frames, noisy)
+            return batch_detections(net, batch_frames, reading)
         return make
 
     monkeypatch.setattr(observe.learned, "_batch_detections", failing("raise"))
