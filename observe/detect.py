@@ -81,8 +81,17 @@ def _measure(filled: np.ndarray, obj: np.ndarray, x0: int, y0: int, colour: str,
     """One object from its filled mask (marker included) and its object-pixel mask (ROI at
     x0, y0); see `_measure_pixels`."""
     ys, xs = np.nonzero(filled)
-    return _measure_pixels(xs, ys, obj[ys, xs] == 0, x0, y0, colour, partial, shape, blob,
+    return _measure_pixels(xs, ys, obj[filled > 0] == 0, x0, y0, colour, partial, shape, blob,
                            edge_px)
+
+
+def _fourth_moment(dx: np.ndarray, dy: np.ndarray) -> complex:
+    """sum((dx + i dy)^4), squared twice in place (the numbers of `((z * z) ** 2).sum()`
+    without its temporaries)."""
+    z = np.empty(len(dx), np.complex128)
+    z.real, z.imag = dx, dy
+    np.multiply(z, z, out=z)
+    return complex(np.multiply(z, z, out=z).sum())
 
 
 def _measure_pixels(xs: np.ndarray, ys: np.ndarray, marker: np.ndarray, x0: int, y0: int,
@@ -96,8 +105,7 @@ def _measure_pixels(xs: np.ndarray, ys: np.ndarray, marker: np.ndarray, x0: int,
     area = float(len(xs))
     cx, cy = int(xs.sum()) / area, int(ys.sum()) / area
     n_marker = int(np.count_nonzero(marker))
-    z = (xs - cx) + 1j * (ys - cy)
-    c40 = complex(((z * z) ** 2).sum())
+    c40 = _fourth_moment(xs - cx, ys - cy)
     squareness = abs(c40) / area**3  # 1/60 for a square, 0 for a disc
     marker_xy = None
     if shape is None:
@@ -210,8 +218,7 @@ def split_blob(blob: Blob, seeds: Sequence[ShapeSeed]) -> list[Detection]:
             xk, yk = x[sel], y[sel]
             cx[k], cy[k] = xk.sum() / n, yk.sum() / n  # `mean`'s numbers, without its overhead
             if block[k]:
-                z = (xk - cx[k]) + 1j * (yk - cy[k])
-                c40 = complex(((z * z) ** 2).sum())
+                c40 = _fourth_moment(xk - cx[k], yk - cy[k])
                 phi[k] = (math.atan2(c40.imag, c40.real) - math.pi) / 4.0
     marker = blob.obj_mask[ys, xs] == 0
     out = []
@@ -385,7 +392,7 @@ class Detector:
                 if partial and near_agent is None:
                     hidden = cv2.bitwise_or(agent_mask, white)
                     near_agent = cv2.dilate(hidden, np.ones((3, 3), np.uint8))
-            hue = self.hue(hsv[y : y + h, x : x + w])[sub > 0]
+            hue = self.hue(hsv[y : y + h, x : x + w][sub > 0])
             counts = np.bincount(HUE_CLASS[hue], minlength=6)
             order = np.argsort(counts)[::-1]
             pieces: list[tuple[np.ndarray, np.ndarray, np.ndarray, str]] = []
