@@ -16,7 +16,9 @@ kinematics alone, and labels every frame with the same `label_of`:
   hand last came to rest before lifting (a grasp needs a still hand). On noisy tracks the
   grasp is the middle of the hand's still stretch between its descent and its lift (the
   hand settles, closes, pauses and lifts), the item rests until the grasp, and the run ends
-  at the release a two-regime fit finds (held by the hand, then in free flight). On every
+  at the release a two-regime fit finds (held by the hand, then in free flight), taken
+  `release_lead_frames` earlier (the fit reads the smoothed hand, which rounds off a
+  throw's peak speed, and so dates the release late). On every
   track a carry that set its item down (still where the hand left it) ends mid-way through
   the hand's still stretch before it lifts away (it lowers, settles, lets go, pauses and
   lifts: under the hand the offset test cannot see the release); from there the item falls
@@ -32,7 +34,8 @@ kinematics alone, and labels every frame with the same `label_of`:
   position is biased, so contact is assumed before a grasp and not just after a release.
 - in_bin: the centre lies in a bin's pit, below the floor line.
 - speed and spin for resting / rolling / sliding: the smaller of the backward and forward
-  steps (a one-frame jump is not motion), median-filtered.
+  steps (a one-frame jump is not motion), median-filtered; a noisy track is held still in
+  position and angle over its rest runs (a misread outline's wobbling angle is not spin).
 
 Labels are cleaned (runs shorter than `min_segment_frames` merge into their neighbour, but for
 a set-down's fall and landing, which the release justifies) and cut
@@ -98,6 +101,7 @@ class SegmentConfig:
     rest_radius_sigmas: float = 3.5
     rest_min_frames: int = 8
     release_look_frames: int = 16
+    release_lead_frames: int = 1
     grasp_rest_radius_m: float = 0.02
     noisy_settle_extra_frames: int = 3
     set_down_frames: int = 5
@@ -135,6 +139,9 @@ class SegmentConfig:
         "rest_min_frames": Rule(1, 10_000, doc="the shortest run held at rest"),
         "release_look_frames": Rule(2, 1000, doc="frames before a noisy carry's end searched "
                                     "for the release"),
+        "release_lead_frames": Rule(0, 100, doc="frames a noisy release is dated before the "
+                                    "fit's: it reads the smoothed hand, whose smoothing "
+                                    "rounds off a throw's peak speed"),
         "noisy_settle_extra_frames": Rule(0, 1000, doc="frames a noisy track must be calm beyond "
                                           "the truth's settling frames to end a bounce"),
         "set_down_frames": Rule(1, 10_000, doc="an item still this many frames past a "
@@ -526,6 +533,8 @@ def _carried(p: np.ndarray, fl: Fluents, cfg: SegmentConfig, hand: np.ndarray,
                     put = set_down(start, b, p[:, k], fl.agent_xy_m[:, 1],
                                    cfg.grasp_window_frames, cfg.set_down_frames,
                                    cfg.grasp_rest_radius_m)
+                    if put is None and noisy:
+                        b = max(start + 1, b - cfg.release_lead_frames)
                     if put is not None:
                         b = put[1]
                         put_down.append((k, b, fall_frames(
@@ -650,8 +659,9 @@ def _denoise_tracks(p: np.ndarray, angle: np.ndarray, fl: Fluents, cfg: SegmentC
                     ) -> tuple[np.ndarray, np.ndarray, float, dict[int, list[tuple[int, int]]]]:
     """Positions and angles of the tracks whose measurements are noisy (above
     `noisy_position_m`), smoothed over windows fit to their noise (`smoothing_window`;
-    angles median-filtered first: a misread marker is an outlier, not noise); the largest
-    position noise (m) among them (0 when none); and their rest runs (`rest_runs`) by track."""
+    angles median-filtered first: a misread marker is an outlier, not noise), both held at
+    their mean over the track's rest runs; the largest position noise (m) among them (0 when
+    none); and their rest runs (`rest_runs`) by track."""
     dt = fl.frame_period_s
     pos_noise = measurement_noise(fl.raw_xy_m)
     ang_noise = measurement_noise(fl.raw_angle_rad)
@@ -668,6 +678,8 @@ def _denoise_tracks(p: np.ndarray, angle: np.ndarray, fl: Fluents, cfg: SegmentC
             p[a:b, k] = p[a:b, k].mean(axis=0)
         w = smoothing_window(ang_noise[k], REST_OMEGA_RADPS, dt, cfg.noisy_window_frames)
         angle[:, k] = _smooth_along_time(median_filter(angle[:, k], w, mode="nearest"), w)
+        for a, b in held:  # an item at rest does not turn either
+            angle[a:b, k] = angle[a:b, k].mean()
     return p, angle, worst, rests
 
 

@@ -388,3 +388,79 @@ def test_an_item_let_go_flies_until_its_first_impact():
     flight = _flights(carried, impact, [(1, 20, 2)], 30)
     assert np.flatnonzero(flight[:, 0]).tolist() == list(range(20, 31))
     assert not flight[:, 1].any() and not flight[:, 2].any()
+
+
+def _resting_block_fluents(seed: int, wobble_rad: float, sigma_m: float = 0.0015):
+    """A block (0.14 m) lying still on the floor for 120 frames, seen with Gaussian position
+    noise of `sigma_m` and an angle reading that wobbles by `wobble_rad` over 40 frames (as a
+    misread outline's angle does) plus 0.01 rad of noise."""
+    from observe.fluents import Fluents
+
+    dt, t_n = 1 / 30, 120
+    rng = np.random.default_rng(seed)
+    p = np.array([2.0, 0.07]) + rng.normal(0.0, sigma_m, (t_n, 2))
+    angle = (wobble_rad * np.sin(2 * np.pi * np.arange(t_n) / 40)
+             + rng.normal(0.0, 0.01, t_n))[:, None]
+    z = np.zeros((t_n, 1))
+    return Fluents((0,), ("green",), ("block",), np.array([0.14]), dt, p[:, None, 0],
+                   p[:, None, 1], angle, z, z, z, np.ones((t_n, 1), bool),
+                   np.zeros((t_n, 1), bool), p[:, None, :], angle, "none",
+                   np.full((t_n, 2), np.nan), np.zeros((t_n, 2)), ())
+
+
+def test_a_noisy_item_at_rest_does_not_turn():
+    """An item whose noisy position is held at rest is held still in angle too: a wobbling
+    angle reading (0.94 rad/s at its fastest, above `REST_OMEGA_RADPS`) must not make a
+    resting block slide, while the same wobble on an item that moves is kept."""
+    from observe.segment import segment_fluents
+
+    for seed in range(3):
+        fl = _resting_block_fluents(seed, 0.15)
+        assert (segment_fluents(fl).labels[:, 0] == Behaviour.resting).all()
+        assert np.abs(kinematic_facts(fl).omega_radps[:, 0]).max() == 0.0
+        moving = replace(fl, raw_xy_m=fl.raw_xy_m + np.stack(
+            [0.01 * np.arange(fl.n_frames), np.zeros(fl.n_frames)], axis=1)[:, None, :])
+        assert np.abs(kinematic_facts(moving).omega_radps[:, 0]).max() > 0.3
+
+
+def _throw_fluents(seed: int, sigma_m: float = 0.004):
+    """A hand holds a ball (0.1 m) still, lifts it, swings it at 8 m/s^2 up to (0.8, 2.2) m/s,
+    lets go and brakes as hard (as `world.controllers.hand_throw` does); the ball flies
+    from the release. Positions of both with Gaussian noise of `sigma_m`. Returns the
+    fluents and the first free frame."""
+    from observe.fluents import Fluents
+
+    dt, t_n = 1 / 30, 120
+    v_release = np.array([0.8, 2.2])
+    speed = float(np.hypot(*v_release))
+    frames = int(np.ceil(speed / (8.0 * dt)))
+    t = np.arange(t_n)
+    ramp = np.clip(np.minimum(t - 39, 40 + 2 * frames - 1 - t), 0, None) / frames
+    v = ramp[:, None] * v_release + np.where((t >= 20) & (t < 40), 0.6, 0.0)[:, None] * [0, 1]
+    hand = np.array([1.0, 0.6]) + np.cumsum(np.vstack([[0.0, 0.0], v[1:]]) * dt, axis=0)
+    release = 40 + frames
+    s = (t - (release - 1))[:, None] * dt
+    flight = hand[release - 1] - [0.0, 0.12] + v_release * s + 0.5 * np.array([0, -9.81]) * s * s
+    item = np.where((t >= release)[:, None], flight, hand - [0.0, 0.12])
+    rng = np.random.default_rng(seed)
+    item = item + rng.normal(0.0, sigma_m, item.shape)
+    hand = hand + rng.normal(0.0, sigma_m, hand.shape)
+    z = np.zeros((t_n, 1))
+    return Fluents((0,), ("green",), ("ball",), np.array([0.1]), dt, item[:, None, 0],
+                   item[:, None, 1], z, z, z, z, np.ones((t_n, 1), bool),
+                   np.zeros((t_n, 1), bool), item[:, None, :], z, "hand", hand,
+                   np.zeros((t_n, 2)), ()), release
+
+
+def test_a_noisy_throw_is_dated_where_the_flight_begins():
+    """The release fit reads the smoothed hand, whose smoothing rounds off a throw's peak
+    speed: it dates the release a frame late (the unsmoothed hand gives it exactly), which
+    `release_lead_frames` takes back."""
+    from observe.fluents import finite_runs
+    from observe.segment import SegmentConfig
+
+    for seed in range(6):
+        fl, release = _throw_fluents(seed)
+        ends = [finite_runs(kinematic_facts(fl, SegmentConfig(release_lead_frames=lead))
+                            .carried[:, 0])[-1][1] for lead in (1, 0)]
+        assert ends == [release, release + 1]
