@@ -30,7 +30,7 @@ from observe.segment import (
     match_tracks,
     segment_fluents,
 )
-from observe.track import LEARNED_TRACKING, drop_floating_rests, keep_tracks, track
+from observe.track import LEARNED_TRACKING, drop_flickering, drop_floating_rests, keep_tracks, track
 from world.camera import CameraModel
 from world.errors import ImitateError
 
@@ -143,12 +143,13 @@ def detect_all(frames: np.ndarray, camera: CameraModel, perception: str,
 def drop_learned_strays(tracks: Tracks, frames: np.ndarray) -> Tracks:
     """On the learned path, the tracks less those of static distractors
     (`observe.learned.still_decoys`: the segmenter takes some for items, and a static track is
-    what noise averaging over the episode shows clearly), and less the frames where a track
-    rests in mid-air on a distractor it was handed (`observe.track.drop_floating_rests`)."""
+    what noise averaging over the episode shows clearly), less the frames where a track
+    rests in mid-air on a distractor it was handed (`observe.track.drop_floating_rests`), and
+    less the tracks then seen too seldom (`observe.track.drop_flickering`)."""
     from observe.learned import still_decoys
 
     kept = keep_tracks(tracks, [not d for d in still_decoys(tracks, frames)])
-    return drop_floating_rests(kept)
+    return drop_flickering(drop_floating_rests(kept), LEARNED_TRACKING.min_seen_frac)
 
 
 def detect_and_track(frames: np.ndarray, camera: CameraModel, frame_period_s: float,

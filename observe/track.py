@@ -25,7 +25,7 @@ points that border the background (not the hand): a circle for balls, a square f
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Collection, Iterable, Sequence
 from dataclasses import dataclass, field, replace
 from itertools import combinations
 from typing import ClassVar
@@ -425,9 +425,7 @@ class Tracker:
         last: the world's items are seen (or coasted in the hand) whenever in view, while a
         distractor or look-alike the segmenter takes for an item only now and then comes and
         goes, and may then wander off with an item another track lost."""
-        if not tr.rows:
-            return True
-        return len(tr.rows) < self.cfg.min_seen_frac * (max(tr.rows) - min(tr.rows) + 1)
+        return not _seen_enough(tr.rows, self.cfg.min_seen_frac)
 
     def _item_size(self) -> float:
         """The size fragments are judged against: the largest of the tracks seen in at least
@@ -540,6 +538,21 @@ def drop_floating_rests(tracks: Tracks) -> Tracks:
     return replace(tracks, xy_px=xy, angle_rad=np.where(visible, tracks.angle_rad, np.nan),
                    visible=visible, partial=tracks.partial & visible,
                    in_bin=_in_bins(xy, tracks.bins))
+
+
+def _seen_enough(frames: Collection[int], min_seen_frac: float) -> bool:
+    """Whether a track seen in `frames` (frame indices) was seen in at least `min_seen_frac`
+    of the frames from its first view to its last."""
+    return bool(frames) and len(frames) >= min_seen_frac * (max(frames) - min(frames) + 1)
+
+
+def drop_flickering(tracks: Tracks, min_seen_frac: float) -> Tracks:
+    """The tracks seen in at least `min_seen_frac` of the frames from their first view to their
+    last: the tracker's own test (`TrackConfig.min_seen_frac`) again, for tracks that a later
+    stage left unseen in places (`drop_floating_rests`), of which only glimpses may remain."""
+    keep = [_seen_enough(np.flatnonzero(tracks.visible[:, k]).tolist(), min_seen_frac)
+            for k in range(tracks.n_tracks)]
+    return tracks if all(keep) else keep_tracks(tracks, keep)
 
 
 def _forward_fill(xy: np.ndarray) -> np.ndarray:

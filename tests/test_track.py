@@ -397,3 +397,24 @@ def test_a_wrong_cut_of_a_tracked_pile_starts_no_new_track(episode):
     tracks = track(frames, episode.camera, episode.frame_period_s, config=LEARNED_TRACKING)
     assert tracks.n_tracks == 2
     assert tracks.visible[:45].all()
+
+
+def test_a_track_left_with_glimpses_is_not_an_item(episode):
+    """A track that a later stage leaves unseen in places (`drop_floating_rests`) and that is
+    then seen in under `min_seen_frac` of its span is dropped, as the tracker drops one; a
+    track seen in half its span or more stays."""
+    from observe.records import FrameDetections
+    from observe.track import drop_flickering
+
+    frames = [FrameDetections((_ball((100.0, 100.0)), replace(_ball((200.0 + 2.0 * t, 150.0)),
+                                                                  colour="red")), None)
+              for t in range(60)]
+    tracks = track(frames, episode.camera, episode.frame_period_s, config=LEARNED_TRACKING)
+    assert tracks.n_tracks == 2
+    for unseen, kept in ((range(10, 45), ("green",)), (range(10, 35), ("green", "red"))):
+        visible = tracks.visible.copy()
+        visible[list(unseen), 1] = False
+        cut = replace(tracks, visible=visible,
+                      xy_px=np.where(visible[..., None], tracks.xy_px, np.nan))
+        assert drop_flickering(cut, LEARNED_TRACKING.min_seen_frac).colour == kept
+    assert drop_flickering(tracks, LEARNED_TRACKING.min_seen_frac) is tracks
