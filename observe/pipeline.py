@@ -30,7 +30,14 @@ from observe.segment import (
     match_tracks,
     segment_fluents,
 )
-from observe.track import LEARNED_TRACKING, drop_flickering, drop_floating_rests, keep_tracks, track
+from observe.track import (
+    LEARNED_TRACKING,
+    drop_flickering,
+    drop_floating_rests,
+    keep_tracks,
+    stitch_split_lives,
+    track,
+)
 from world.camera import CameraModel
 from world.errors import ImitateError
 
@@ -144,12 +151,14 @@ def drop_learned_strays(tracks: Tracks, frames: np.ndarray) -> Tracks:
     """On the learned path, the tracks less those of static distractors
     (`observe.learned.still_decoys`: the segmenter takes some for items, and a static track is
     what noise averaging over the episode shows clearly), less the frames where a track
-    rests in mid-air on a distractor it was handed (`observe.track.drop_floating_rests`), and
-    less the tracks then seen too seldom (`observe.track.drop_flickering`)."""
+    rests in mid-air on a distractor it was handed (`observe.track.drop_floating_rests`), less
+    the tracks then seen too seldom (`observe.track.drop_flickering`), and with each item's
+    life that the tracker split over two tracks joined (`observe.track.stitch_split_lives`)."""
     from observe.learned import still_decoys
 
     kept = keep_tracks(tracks, [not d for d in still_decoys(tracks, frames)])
-    return drop_flickering(drop_floating_rests(kept), LEARNED_TRACKING.min_seen_frac)
+    seen = drop_flickering(drop_floating_rests(kept), LEARNED_TRACKING.min_seen_frac)
+    return stitch_split_lives(seen, LEARNED_TRACKING)
 
 
 def detect_and_track(frames: np.ndarray, camera: CameraModel, frame_period_s: float,

@@ -54,6 +54,9 @@ FLOAT_REST_FRAMES = 30  # a track still (within `FLOAT_STILL_PX`) this many fram
 FLOAT_STILL_PX = 2.0
 FLOAT_HEIGHT_SIZES = 3.0  # ... this many of its sizes above the floor line ...
 FLOAT_HAND_SIZES = 3.0  # ... with the hand seen and never this close is on no item
+STITCH_OVERLAP_FRAC = 0.2  # two tracks seen together in at most this share of the
+STITCH_OVERLAP_SIZES = 1.5  # fewer one's frames, this many sizes apart (median) then ...
+STITCH_SIZE_RATIO = 1.5  # ... and of sizes within this ratio may be one item's life
 
 
 @dataclass(frozen=True)
@@ -553,6 +556,60 @@ def drop_flickering(tracks: Tracks, min_seen_frac: float) -> Tracks:
     keep = [_seen_enough(np.flatnonzero(tracks.visible[:, k]).tolist(), min_seen_frac)
             for k in range(tracks.n_tracks)]
     return tracks if all(keep) else keep_tracks(tracks, keep)
+
+
+def _one_life(tracks: Tracks, a: int, b: int, cfg: TrackConfig) -> bool:
+    """Whether tracks `a` and `b` may be one item whose track was lost and started again: the
+    same colour, sizes within `STITCH_SIZE_RATIO`, seen together in at most
+    `STITCH_OVERLAP_FRAC` of the fewer one's frames and then within `STITCH_OVERLAP_SIZES`
+    sizes, and wherever the view passes from one to the other, the second shows within the
+    tracker's gate of where the first was last seen (`cfg`'s, growing with the frames between
+    as the tracker's does)."""
+    sizes = tracks.size_px[[a, b]]
+    if tracks.colour[a] != tracks.colour[b] or sizes.max() > STITCH_SIZE_RATIO * sizes.min():
+        return False
+    va, vb = tracks.visible[:, a], tracks.visible[:, b]
+    both = va & vb
+    if both.sum() > STITCH_OVERLAP_FRAC * min(va.sum(), vb.sum()):
+        return False
+    xy, size = tracks.xy_px, float(sizes.max())
+    apart = np.linalg.norm(xy[both, a] - xy[both, b], axis=-1)
+    if both.any() and np.median(apart) > STITCH_OVERLAP_SIZES * size:
+        return False
+    alone = np.flatnonzero(va ^ vb)
+    passes = alone[1:][va[alone[1:]] != va[alone[:-1]]]
+    for i, j in zip(alone[np.searchsorted(alone, passes) - 1], passes, strict=True):
+        src, dst = (a, b) if va[i] else (b, a)
+        gate = (cfg.gate_px + cfg.gate_size_frac * size
+                + cfg.gate_growth_px * min(j - i - 1, cfg.max_growth_frames))
+        if np.linalg.norm(xy[j, dst] - xy[i, src]) > gate:
+            return False
+    return len(passes) > 0
+
+
+def stitch_split_lives(tracks: Tracks, cfg: TrackConfig) -> Tracks:
+    """The tracks with each item's life that the tracker split over two tracks joined into
+    one (`_one_life`), the one seen longer taking the other's frames where it was unseen.
+    Only pairs where neither track could be joined to any other are joined: two look-alikes
+    in view together are seen together, and an ambiguous pair is left as it is."""
+    pairs = [(a, b) for a, b in combinations(range(tracks.n_tracks), 2)
+             if _one_life(tracks, a, b, cfg)]
+    ends = [k for pair in pairs for k in pair]
+    pairs = [(a, b) for a, b in pairs if ends.count(a) == ends.count(b) == 1]
+    if not pairs:
+        return tracks
+    xy, angle = tracks.xy_px.copy(), tracks.angle_rad.copy()
+    visible, partial = tracks.visible.copy(), tracks.partial.copy()
+    keep = [True] * tracks.n_tracks
+    for a, b in pairs:
+        base, other = (a, b) if visible[:, a].sum() >= visible[:, b].sum() else (b, a)
+        fill = visible[:, other] & ~visible[:, base]
+        xy[fill, base], angle[fill, base] = xy[fill, other], angle[fill, other]
+        partial[fill, base], visible[fill, base] = partial[fill, other], True
+        keep[other] = False
+    joined = replace(tracks, xy_px=xy, angle_rad=angle, visible=visible, partial=partial,
+                     in_bin=_in_bins(xy, tracks.bins))
+    return keep_tracks(joined, keep)
 
 
 def _forward_fill(xy: np.ndarray) -> np.ndarray:

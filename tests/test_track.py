@@ -418,3 +418,45 @@ def test_a_track_left_with_glimpses_is_not_an_item(episode):
                       xy_px=np.where(visible[..., None], tracks.xy_px, np.nan))
         assert drop_flickering(cut, LEARNED_TRACKING.min_seen_frac).colour == kept
     assert drop_flickering(tracks, LEARNED_TRACKING.min_seen_frac) is tracks
+
+
+def test_an_item_life_split_over_two_tracks_is_joined(episode):
+    """Where the tracker lost an item and started a new track on it, the two tracks are one:
+    same colour, seen apart, the second showing within the gate of where the first was last
+    seen. A restart too far away, two look-alikes seen together, a pair of another colour and
+    a track that could continue either of two others are left as they are."""
+    from observe.records import FrameDetections
+    from observe.track import stitch_split_lives
+
+    def one_ball(xy):
+        frames = [FrameDetections((_ball(xy(t)),), None) for t in range(60)]
+        return track(frames, episode.camera, episode.frame_period_s, config=LEARNED_TRACKING)
+
+    def split(tracks, parts, colours=None, shift_px=0.0):
+        """One track's frames cut into parts (frame ranges), each part a track of its own."""
+        k_n = len(parts)
+        xy = np.full((tracks.n_frames, k_n, 2), np.nan)
+        for k, part in enumerate(parts):
+            xy[part, k] = tracks.xy_px[part, 0] + (shift_px if k else 0.0)
+        visible = np.isfinite(xy[..., 0])
+        return replace(tracks, track_ids=tuple(range(k_n)),
+                       colour=colours or tracks.colour * k_n, shape=tracks.shape * k_n,
+                       size_px=np.repeat(tracks.size_px, k_n), xy_px=xy,
+                       angle_rad=np.full(visible.shape, np.nan), visible=visible,
+                       partial=np.zeros_like(visible), in_bin=np.full(visible.shape, -1))
+
+    whole = one_ball(lambda t: (100.0 + 2.0 * t, 150.0))
+    assert whole.n_tracks == 1 and whole.visible.all()
+    halves = [range(0, 30), range(31, 60)]
+    joined = stitch_split_lives(split(whole, halves), LEARNED_TRACKING)
+    assert joined.n_tracks == 1
+    assert joined.visible[:, 0].sum() == 59
+    np.testing.assert_array_equal(joined.xy_px[halves[1], 0], whole.xy_px[halves[1], 0])
+    for apart in (split(whole, halves, shift_px=40.0), split(whole, halves, ("green", "red")),
+                  split(whole, [range(0, 30), range(31, 60), range(31, 60)], shift_px=1.0)):
+        assert stitch_split_lives(apart, LEARNED_TRACKING) is apart
+    frames = [FrameDetections((_ball((100.0 + 2.0 * t, 150.0)), _ball((260.0 - 2.0 * t, 150.0))),
+                              None) for t in range(60)]
+    twins = track(frames, episode.camera, episode.frame_period_s, config=LEARNED_TRACKING)
+    assert twins.n_tracks == 2
+    assert stitch_split_lives(twins, LEARNED_TRACKING) is twins
