@@ -57,6 +57,7 @@ FLOAT_HAND_SIZES = 3.0  # ... with the hand seen and never this close is on no i
 STITCH_OVERLAP_FRAC = 0.2  # two tracks seen together in at most this share of the
 STITCH_OVERLAP_SIZES = 1.5  # fewer one's frames, this many sizes apart (median) then ...
 STITCH_SIZE_RATIO = 1.5  # ... and of sizes within this ratio may be one item's life
+CLEAR_SEEN_FRAC = 0.25  # a track seen clear of the agent in fewer of its frames is its fringe
 
 
 @dataclass(frozen=True)
@@ -610,6 +611,18 @@ def stitch_split_lives(tracks: Tracks, cfg: TrackConfig) -> Tracks:
     joined = replace(tracks, xy_px=xy, angle_rad=angle, visible=visible, partial=partial,
                      in_bin=_in_bins(xy, tracks.bins))
     return keep_tracks(joined, keep)
+
+
+def drop_agent_fringe(tracks: Tracks) -> Tracks:
+    """The tracks seen clear of the agent (not `partial`) in at least `CLEAR_SEEN_FRAC` of the
+    frames they are seen in. A track seen almost only clipped by the agent is its fringe: agent
+    pixels the segmenter gave an item's colour, or a distractor it passes over. An item is
+    clipped only while the agent holds or pushes it, and lies clear for most of its life (on
+    the diagnosis scenes at least 46% of its frames; the fringe tracks there 2-13%)."""
+    seen = tracks.visible.sum(axis=0)
+    clear = (tracks.visible & ~tracks.partial).sum(axis=0)
+    keep = (clear >= CLEAR_SEEN_FRAC * seen).tolist()
+    return tracks if all(keep) else keep_tracks(tracks, keep)
 
 
 def _forward_fill(xy: np.ndarray) -> np.ndarray:

@@ -460,3 +460,24 @@ def test_an_item_life_split_over_two_tracks_is_joined(episode):
     twins = track(frames, episode.camera, episode.frame_period_s, config=LEARNED_TRACKING)
     assert twins.n_tracks == 2
     assert stitch_split_lives(twins, LEARNED_TRACKING) is twins
+
+
+def test_a_track_seen_almost_only_clipped_by_the_agent_is_dropped(episode):
+    """A track seen clear of the agent in under `CLEAR_SEEN_FRAC` of its frames is the agent's
+    fringe and is dropped; an item the agent holds for half its frames stays."""
+    from observe.records import FrameDetections
+    from observe.track import CLEAR_SEEN_FRAC, drop_agent_fringe
+
+    frames = [FrameDetections((_ball((100.0, 100.0)), replace(_ball((200.0 + 2.0 * t, 150.0)),
+                                                                  colour="red")), None)
+              for t in range(60)]
+    tracks = track(frames, episode.camera, episode.frame_period_s, config=LEARNED_TRACKING)
+    assert tracks.n_tracks == 2 and not tracks.partial.any()
+    assert drop_agent_fringe(tracks) is tracks
+    clear_frames = int(CLEAR_SEEN_FRAC * 60)
+    for clipped, kept in ((range(0, 60 - clear_frames + 1), ("green",)),
+                          (range(0, 60 - clear_frames), ("green", "red")),
+                          (range(0, 30), ("green", "red"))):
+        partial = tracks.partial.copy()
+        partial[list(clipped), 1] = True
+        assert drop_agent_fringe(replace(tracks, partial=partial)).colour == kept
