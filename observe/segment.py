@@ -533,13 +533,13 @@ def _carried(p: np.ndarray, fl: Fluents, cfg: SegmentConfig, hand: np.ndarray,
                     put = set_down(start, b, p[:, k], fl.agent_xy_m[:, 1],
                                    cfg.grasp_window_frames, cfg.set_down_frames,
                                    cfg.grasp_rest_radius_m)
-                    if put is None and noisy:
-                        b = max(start + 1, b - cfg.release_lead_frames)
                     if put is not None:
                         b = put[1]
                         put_down.append((k, b, fall_frames(
                             fl.raw_xy_m[:, k, 1], fl.agent_xy_m[:, 1], start, put,
                             cfg.set_down_frames, cfg.gravity_mps2, fl.frame_period_s)))
+                    elif noisy:
+                        b = max(start + 1, b - cfg.release_lead_frames)
                 out[start:b, k] = True
     return out, put_down
 

@@ -106,6 +106,12 @@ class TrackConfig:
         check_fields(self)
         return self
 
+    def gate(self, size_px: float, speed_px: float, missed_frames: int) -> float:
+        """The gate (px) of a track of `size_px` moving `speed_px` a frame, unseen for
+        `missed_frames`."""
+        return (self.gate_px + self.gate_size_frac * size_px + self.gate_speed_frac * speed_px
+                + self.gate_growth_px * min(max(missed_frames, 0), self.max_growth_frames))
+
 
 @dataclass
 class _Track:
@@ -231,11 +237,7 @@ class Tracker:
         return tr.x + tr.vx * g, tr.y + tr.vy * g
 
     def _gate(self, tr: _Track) -> float:
-        c = self.cfg
-        missed = min(self.frame - tr.last_frame - 1, c.max_growth_frames)
-        return (c.gate_px + c.gate_size_frac * tr.size
-                + c.gate_speed_frac * math.hypot(tr.vx, tr.vy)
-                + c.gate_growth_px * max(missed, 0))
+        return self.cfg.gate(tr.size, math.hypot(tr.vx, tr.vy), self.frame - tr.last_frame - 1)
 
     def _resplit(self, objs: tuple[Detection, ...], agent: tuple[float, float] | None
                  ) -> tuple[Detection, ...]:
@@ -564,8 +566,8 @@ def _one_life(tracks: Tracks, a: int, b: int, cfg: TrackConfig) -> bool:
     same colour, sizes within `STITCH_SIZE_RATIO`, seen together in at most
     `STITCH_OVERLAP_FRAC` of the fewer one's frames and then within `STITCH_OVERLAP_SIZES`
     sizes, and wherever the view passes from one to the other, the second shows within the
-    tracker's gate of where the first was last seen (`cfg`'s, growing with the frames between
-    as the tracker's does)."""
+    tracker's gate (`TrackConfig.gate`, at rest, growing with the frames between) of where the
+    first was last seen."""
     sizes = tracks.size_px[[a, b]]
     if tracks.colour[a] != tracks.colour[b] or sizes.max() > STITCH_SIZE_RATIO * sizes.min():
         return False
@@ -581,9 +583,7 @@ def _one_life(tracks: Tracks, a: int, b: int, cfg: TrackConfig) -> bool:
     passes = alone[1:][va[alone[1:]] != va[alone[:-1]]]
     for i, j in zip(alone[np.searchsorted(alone, passes) - 1], passes, strict=True):
         src, dst = (a, b) if va[i] else (b, a)
-        gate = (cfg.gate_px + cfg.gate_size_frac * size
-                + cfg.gate_growth_px * min(j - i - 1, cfg.max_growth_frames))
-        if np.linalg.norm(xy[j, dst] - xy[i, src]) > gate:
+        if np.linalg.norm(xy[j, dst] - xy[i, src]) > cfg.gate(size, 0.0, j - i - 1):
             return False
     return len(passes) > 0
 
