@@ -51,7 +51,7 @@ POSITION_ERROR_CEILING_PX = 1.0
 FRAME_ACCURACY_FLOOR = 0.9
 CHANGEPOINT_F1_FLOOR = 0.75
 COST_RTOL = 1e-6  # path cost: float32 D values, whose matmul kernels round differently per CPU
-SIZE_BUDGET_BYTES = 5_250_000  # 5 MB + per-frame agent data (~65 kB a file) + flushes (~15 kB)
+SIZE_BUDGET_BYTES = 5_250_000  # 5 MB + per-frame agent data (~65 kB a file) + flushes (~70 kB)
 # One recording per bin task fills the budget; clear-left is proven by tests/test_tasks.py.
 RECORDED_TASKS = ("clean", "sort", "throw")
 REGENERATED = "sort_seed9"  # the cheapest to make again: learning stops after one iteration

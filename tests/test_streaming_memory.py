@@ -36,9 +36,8 @@ def peak_mb_of_demo(objects: int, out: Path) -> float:
 
 
 def test_demo_peak_memory_is_bounded_and_flat_in_episode_length(tmp_path: Path):
-    # The lowest of a few runs: the same 6-object demo peaks anywhere from 297 to 324 MB run to
-    # run (the 2-object one at 285-286), which alone straddles the 10 % line; two runs of it
-    # were once both over.
+    # The lowest of a few runs: the peak varies by a few percent run to run (182-194 MB for
+    # the 6-object demo, 192-197 MB for the 2-object one, flushed every 48 frames).
     small = min(peak_mb_of_demo(2, tmp_path / "two.rrd") for _ in range(2))
     large = min(peak_mb_of_demo(6, tmp_path / "six.rrd") for _ in range(3))
     n_small = len(read_agent_data(tmp_path / "two.rrd").rewards)

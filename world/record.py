@@ -59,7 +59,7 @@ STATE_PATH = "world/state"  # one series per world.state.state_names entry
 REWARD_PATH = "world/reward"
 SUCCESS_PATH = "world/success"
 COPY_BYTES = 1 << 20  # block size of the copy from Rerun's scratch file
-FLUSH_FRAMES = 256  # frames between flushes of a recording stream (see OrderedStream)
+FLUSH_FRAMES = 48  # frames between flushes of a recording stream (see OrderedStream)
 _LIBC = ctypes.CDLL(ctypes.util.find_library("c")) if ctypes.util.find_library("c") else None
 _RECORDING_NAMESPACE = uuid.UUID("6f1d6c1e-2f7a-4b8e-9a53-0c4f1f7e5a10")
 
@@ -357,7 +357,10 @@ class OrderedStream:
     bucket at every flush and the order is fixed. It also flushes at every `FLUSH_FRAMES`th
     frame (a fixed point, so the chunks are the same run after run), which sends the rows
     logged so far to the sink: a recording is held `FLUSH_FRAMES` frames at a time, not
-    whole."""
+    whole. A frame's rows are mostly its raw mask (100 kB at 400x250), and encoding them at a
+    flush briefly takes about as much again: at 256 frames that swing alone was 60-70 MB and
+    a 6-object demo peaked 12-14 % over a 2-object one; at 48 the two peak alike (about
+    190 MB), for 4-13 % more file (a chunk per entity per flush)."""
 
     def __init__(self, rec: rr.RecordingStream):
         self._rec = rec
