@@ -8,14 +8,17 @@ import errno
 import os
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
 import rerun as rr
 from bad_recordings import FullDisk, flip_middle
+from rerun.chunk import RrdReader
 
 import world.files
+import world.record
 from world.errors import CorruptFile, EnvironmentFailure, ImitateError
 from world.files import (
     CHECKSUM_KEY,
@@ -187,6 +190,23 @@ def test_a_recording_is_read_back_before_it_lands(tmp_path: Path, monkeypatch):
     half.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
     with pytest.raises(EnvironmentFailure, match="does not read back"):
         verify_recording(half)
+
+
+@pytest.mark.parametrize("category, lands", [(ResourceWarning, True), (UserWarning, False)])
+def test_a_warning_while_reading_back_fails_the_recording_unless_it_is_a_leak_elsewhere(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, category, lands):
+    path = write_recording(tmp_path / "a.rrd", "id", "name", default_blueprint(()), log_points)
+
+    def warning_reader(p):
+        warnings.warn("raised while the file is read", category, stacklevel=2)
+        return RrdReader(p)
+
+    monkeypatch.setattr(world.record, "RrdReader", warning_reader)
+    if lands:
+        verify_recording(path)
+    else:
+        with pytest.raises(EnvironmentFailure, match="incomplete"):
+            verify_recording(path)
 
 
 def test_a_recording_cut_by_a_full_disk_never_lands(tmp_path: Path,

@@ -465,7 +465,9 @@ def _raise_write_error(path: Path, exc: RuntimeError) -> None:
 
 def verify_recording(path: Path) -> None:
     """Read a written recording back with Rerun's own reader: it must hold a recording and end
-    with the stream footer (its manifest readable), else `EnvironmentFailure`."""
+    with the stream footer (its manifest readable), else `EnvironmentFailure`. A warning while
+    it reads counts against the file, but not a `ResourceWarning`: that is the collector
+    finding some other object's unclosed file, at any moment, on any thread."""
     try:
         with warnings.catch_warnings(record=True) as caught, captured_stderr():
             warnings.simplefilter("always")
@@ -476,7 +478,7 @@ def verify_recording(path: Path) -> None:
         detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise EnvironmentFailure(f"the recording written to {str(path)!r} does not read back "
                                  f"({detail}); check the disk and run again") from None
-    if not recordings or caught:
+    if not recordings or any(not issubclass(w.category, ResourceWarning) for w in caught):
         raise EnvironmentFailure(f"the recording written to {str(path)!r} is incomplete (no "
                                  "recording or no stream footer); check the disk and run again")
 
