@@ -8,7 +8,10 @@ per-pixel median of frames spread over the episode, each first mapped onto a com
 brightness and contrast by a least-squares gain and offset (the drift scales whole frames);
 each frame without a hand is compared with the background mapped onto its own brightness.
 The hand is the blob nearest to where it was last seen, its centre shifted by the median
-offset between such blobs and the segmenter's hand where both are found.
+offset between such blobs and the segmenter's hand where both are found. A hand the segmenter
+finds further from where the hand was last than it can have moved since is taken for a
+misreading (on washed-out frames it reads a ring distractor's pale inside as palm) when such a
+blob shows the hand still near there.
 """
 
 from __future__ import annotations
@@ -27,8 +30,8 @@ BLUR_PX = 5  # box filter over the difference and the saturation: noise averages
 HAND_DARKER_GREY = 14.0  # the hand is at least this much darker than the background ...
 HAND_MAX_SATURATION = 40.0  # ... and no more saturated than this (items are far more)
 HAND_AREA_PX = (40, 600)  # blob areas a hand can have
-HAND_GATE_PX = 40.0  # the blob must be this close to the hand's last position ...
-HAND_GATE_PER_FRAME_PX = 10.0  # ... plus this per frame since
+HAND_GATE_PX = 40.0  # the hand is at most this far from where it was last seen ...
+HAND_GATE_PER_FRAME_PX = 10.0  # ... plus this per frame since (blobs beyond are not it)
 CALIBRATION_FRAMES = 24  # frames showing the hand that fix its offset from the blobs ...
 CALIBRATION_STEP = 8  # ... every this-many-th of the first ones
 
@@ -95,6 +98,11 @@ def _hand_blobs(frame: np.ndarray, bg: np.ndarray) -> list[tuple[float, float, i
             for i in range(1, n) if lo <= stats[i, cv2.CC_STAT_AREA] <= hi]
 
 
+def _gate_px(frames: int) -> float:
+    """How far the hand can be from where it was seen `frames` frames before."""
+    return HAND_GATE_PX + HAND_GATE_PER_FRAME_PX * frames
+
+
 def _nearest(blobs, xy, gate_px):
     best = min(blobs, key=lambda b: np.hypot(b[0] - xy[0], b[1] - xy[1]), default=None)
     if best is None or np.hypot(best[0] - xy[0], best[1] - xy[1]) > gate_px:
@@ -121,11 +129,10 @@ class HandSearch:
         return self._blobs[t]
 
     def fill(self, detections: tuple[FrameDetections, ...]) -> tuple[FrameDetections, ...]:
-        """Detections (T) with a hand found where the segmenter found none; unchanged where no
-        frame shows a hand (a pusher scene) or every frame does."""
-        agents = [d.agent for d in detections]
-        if (not any(a is not None and a.colour == "hand" for a in agents)
-                or all(a is not None for a in agents)):
+        """Detections (T) with a hand found where the segmenter found none, or where its hand
+        jumped away from a blob that shows the hand still there; unchanged where no frame
+        shows a hand (a pusher scene)."""
+        if not any(d.agent is not None and d.agent.colour == "hand" for d in detections):
             return detections
         return tuple(self.stream(detections))
 
@@ -148,6 +155,11 @@ class HandSearch:
                 if d.agent is None and seen:
                     shift = self._shift(seen) if shift is None else shift
                     d = self._filled(u, d, shift, seen[0], last, last_t)
+                elif d.agent is not None and last is not None and (
+                        np.hypot(d.agent.xy_px[0] - last[0], d.agent.xy_px[1] - last[1])
+                        > _gate_px(u - last_t)):
+                    shift = self._shift(seen) if shift is None else shift
+                    d = self._filled(u, replace(d, agent=None), shift, seen[0], last, last_t)
                 if d.agent is not None:
                     last, last_t = d.agent.xy_px, u
                 yield d
@@ -187,8 +199,7 @@ class HandSearch:
         else:
             ref, gap = last, t - last_t
         dx, dy = shift
-        blob = _nearest(self.look(t), (ref[0] - dx, ref[1] - dy),
-                        HAND_GATE_PX + HAND_GATE_PER_FRAME_PX * gap)
+        blob = _nearest(self.look(t), (ref[0] - dx, ref[1] - dy), _gate_px(gap))
         if blob is None:
             return dets
         xy = (blob[0] + dx, blob[1] + dy)

@@ -13,16 +13,17 @@ from observe.records import Detection, FrameDetections
 
 
 def _washed_out_frames(t_n: int = 40, seed: int = 0):
-    """A pale grey hand (radius 7 px) crossing, every 40 frames, a sky that brightens by 30%
-    until it clips, with a saturated static item and Gaussian noise; and the hand's true
-    centres."""
+    """A pale grey hand (radius 7 px) crossing back and forth, 40 frames each way, a sky that
+    brightens by 30% until it clips, with a saturated static item and Gaussian noise; and the
+    hand's true centres."""
     rng = np.random.default_rng(seed)
     frames, centres = [], []
     for t in range(t_n):
         gain = 1.0 + 0.3 * t / (t_n - 1)
         img = np.full((120, 200, 3), 235.0)
         cv2.rectangle(img, (150, 90), (165, 105), (255, 0, 255), -1)
-        centre = (30.0 + 3.0 * (t % 40), 50.0 + 0.5 * (t % 40))  # across, then again
+        u = t % 80 if t % 80 < 40 else 79 - t % 80  # across and back
+        centre = (30.0 + 3.0 * u, 50.0 + 0.5 * u)
         cv2.circle(img, (round(centre[0]), round(centre[1])), 7, (175, 175, 175), -1)
         img = np.clip(img * gain + rng.normal(0.0, 8.0, img.shape), 0, 255)
         frames.append(cv2.blur(img, (3, 3)).astype(np.uint8))
@@ -55,7 +56,7 @@ def test_a_missed_hand_is_found_against_the_drifting_background():
     assert [d.agent.xy_px for d in ahead.fill(dets)[seen:]] == [d.agent.xy_px
                                                                  for d in filled[seen:]]
     every = tuple(FrameDetections((), _hand(c)) for c in centres)
-    assert HandSearch(frames).fill(every) is every
+    assert HandSearch(frames).fill(every) == every
     none = tuple(FrameDetections((), None) for _ in centres)
     assert HandSearch(frames).fill(none) is none
 
@@ -88,3 +89,40 @@ def test_the_stream_fills_the_hand_as_the_detections_come():
     stream = HandSearch(frames).stream(coming())
     assert next(stream) is pusher[0] and len(taken) == 1
     assert list(stream) == list(pusher[1:])
+
+
+def test_a_hand_read_beyond_where_it_can_have_moved_is_not_the_hand():
+    """On washed-out frames the segmenter may read a distractor as the hand, far from where the
+    hand was: the blob by background subtraction near there is taken instead, or, where none
+    shows, the hand is unseen; a hand seen again far away after long enough unseen is kept."""
+    frames, centres = _washed_out_frames()
+    spot = (185.0, 15.0)  # a fixed place the hand never comes near (over 100 px away)
+    misread = range(20, 25)
+    dets = tuple(FrameDetections((), _hand(spot if t in misread else centres[t]))
+                 for t in range(len(frames)))
+    filled = HandSearch(frames).fill(dets)
+    assert [filled[t] for t in range(len(frames)) if t not in misread] == [
+        dets[t] for t in range(len(frames)) if t not in misread]
+    found = np.array([filled[t].agent.xy_px for t in misread])
+    assert np.abs(found - centres[list(misread)]).max() < 2.0
+    # the hand itself gone from those frames (painted over brighter than the sky): nothing
+    # shows it, so it is unseen there
+    hidden = frames.copy()
+    for t in misread:
+        cv2.circle(hidden[t], (round(centres[t][0]), round(centres[t][1])), 10, (255, 255, 255),
+                   -1)
+    gone = HandSearch(hidden).fill(dets)
+    assert all(gone[t].agent is None for t in misread)
+    # nowhere to be seen for 30 frames, then 120 px from where the picture had it: the hand
+    # can have moved that far meanwhile, so it is kept
+    away = range(5, 35)
+    unseen = frames.copy()
+    for t in away:
+        cv2.circle(unseen[t], (round(centres[t][0]), round(centres[t][1])), 10, (255, 255, 255),
+                   -1)
+    late = tuple(FrameDetections((), None) if t in away else
+                 FrameDetections((), _hand((centres[t][0] + 120.0 * (t >= 35), centres[t][1])))
+                 for t in range(len(frames)))
+    back = HandSearch(unseen).fill(late)
+    assert all(back[t].agent is None for t in away)
+    assert back[35].agent.xy_px == late[35].agent.xy_px
