@@ -9,9 +9,9 @@ brightness and contrast by a least-squares gain and offset (the drift scales who
 each frame without a hand is compared with the background mapped onto its own brightness.
 The hand is the blob nearest to where it was last seen, its centre shifted by the median
 offset between such blobs and the segmenter's hand where both are found. A hand the segmenter
-finds further from where the hand was last than it can have moved since is taken for a
-misreading (on washed-out frames it reads a ring distractor's pale inside as palm) when such a
-blob shows the hand still near there.
+finds further from where the hand was last than it can have moved since is a misreading (on
+washed-out frames it reads a ring distractor's pale inside as palm): the blob near where the
+hand was is taken instead, or the hand is unseen in that frame.
 """
 
 from __future__ import annotations
@@ -129,9 +129,9 @@ class HandSearch:
         return self._blobs[t]
 
     def fill(self, detections: tuple[FrameDetections, ...]) -> tuple[FrameDetections, ...]:
-        """Detections (T) with a hand found where the segmenter found none, or where its hand
-        jumped away from a blob that shows the hand still there; unchanged where no frame
-        shows a hand (a pusher scene)."""
+        """Detections (T) with a hand found where the segmenter found none or misread it (its
+        hand further from the last than the hand can have moved: the blob near the last, else
+        none); unchanged where no frame shows a hand (a pusher scene)."""
         if not any(d.agent is not None and d.agent.colour == "hand" for d in detections):
             return detections
         return tuple(self.stream(detections))
