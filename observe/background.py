@@ -16,6 +16,7 @@ hand was is taken instead, or the hand is unseen in that frame.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import replace
 
@@ -152,14 +153,12 @@ class HandSearch:
         def release() -> Iterator[FrameDetections]:
             nonlocal shift, last, last_t
             for u, d in pending:
-                if d.agent is None and seen:
+                misread = (d.agent is not None and last is not None
+                           and math.dist(d.agent.xy_px, last) > _gate_px(u - last_t))
+                if (d.agent is None or misread) and seen:
                     shift = self._shift(seen) if shift is None else shift
-                    d = self._filled(u, d, shift, seen[0], last, last_t)
-                elif d.agent is not None and last is not None and (
-                        np.hypot(d.agent.xy_px[0] - last[0], d.agent.xy_px[1] - last[1])
-                        > _gate_px(u - last_t)):
-                    shift = self._shift(seen) if shift is None else shift
-                    d = self._filled(u, replace(d, agent=None), shift, seen[0], last, last_t)
+                    d = self._filled(u, replace(d, agent=None) if misread else d, shift, seen[0],
+                                     last, last_t)
                 if d.agent is not None:
                     last, last_t = d.agent.xy_px, u
                 yield d
