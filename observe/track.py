@@ -66,9 +66,10 @@ class TrackConfig:
     by `gate_growth_px` per missed frame (capped at `max_growth_frames`). A detection whose
     shape class differs from the track's costs `shape_penalty_px` more (shape is the least
     reliable cue: a tilted block in flight can look round for a frame). With `max_area_ratio`
-    a detection many times larger than a track's known area is not its object: the track of
-    a speck or a small distractor does not take over an item that passes it or comes to rest
-    beside it (smaller detections stay allowed: items show in part, hidden or half-seen).
+    a detection many times larger than a track's known area (for a track never seen whole,
+    than the largest piece of a blob it took) is not its object: the track of a speck or a
+    small distractor does not take over an item that passes it or comes to rest beside it
+    (smaller detections stay allowed: items show in part, hidden or half-seen).
     `max_area_ratio`, `coast_frames`, `fragment_size_frac` and `min_seen_frac` are for
     pictures where items hide and fragments and flickering distractors appear
     (`LEARNED_TRACKING`)."""
@@ -126,6 +127,7 @@ class _Track:
     vy: float = 0.0
     areas: list[float] = field(default_factory=list)
     area: float = 0.0
+    piece_area: float = 0.0  # the largest piece of a blob it took (not clipped, not whole)
     size: float = 0.0  # ball diameter or block side from the median area; 0 before a clean view
     ball_votes: int = 0
     votes: int = 0
@@ -370,9 +372,11 @@ class Tracker:
         return any(m.blob is d.blob and self.tracks[i].size >= least > 0 for i, m in claimed)
 
     def _area_fits(self, tr: _Track, d: Detection) -> bool:
-        """Whether the detection is at most `max_area_ratio` times the track's known area."""
+        """Whether the detection is at most `max_area_ratio` times the track's known area or,
+        for a track never seen whole, the largest piece of a blob it took (a fragment's or a
+        speck's track: items start apart and in view)."""
         ratio = self.cfg.max_area_ratio
-        return ratio <= 0 or tr.area <= 0 or d.area_px <= ratio * tr.area
+        return ratio <= 0 or d.area_px <= ratio * (tr.area or tr.piece_area)
 
     def update(self, dets: FrameDetections) -> None:
         agent = None if dets.agent is None else dets.agent.xy_px
@@ -403,6 +407,8 @@ class Tracker:
                 d = refine_partial(d, tr.shape, tr.size, tr.angle)
             elif d.blob is None or d.area_px >= d.blob.area_px - 0.5:
                 tr.add_whole(d)
+            else:
+                tr.piece_area = max(tr.piece_area, d.area_px)
             x, y = d.xy_px
             gap = self.frame - tr.last_frame
             if gap > 0:

@@ -376,6 +376,31 @@ def test_a_specks_track_does_not_take_over_an_item_that_comes_to_rest_on_it(epis
     assert not track(frames, episode.camera, episode.frame_period_s).visible[25:, 0].any()
 
 
+def test_a_piece_of_a_blob_starts_no_track_that_takes_an_item_over(episode):
+    """On learned pictures a track started on a piece of a blob (a speck never seen whole:
+    noise, the hand's fringe) takes nothing over `max_area_ratio` times the largest piece it
+    took: an item that comes to rest by it stays with its own track, and the speck's track
+    is dropped (never seen whole). Before, such a track had no bound (nor has classic
+    tracking): the speck's track, nearer, takes the item, whose life is split over two."""
+    from dataclasses import replace
+
+    from observe.records import Blob, FrameDetections
+
+    blob = Blob("green", np.zeros((1, 1), np.uint8), np.zeros((1, 1), np.uint8), 0, 0,
+                np.zeros((1, 1, 2), np.int32), 600.0)
+    speck = replace(_ball((214.0, 100.0), 6.0), blob=blob)
+    frames = [FrameDetections((_ball((100.0 + 4.0 * t, 100.0), 300.0),), None)
+              for t in range(20)]
+    frames += [FrameDetections((_ball((100.0 + 4.0 * t, 100.0), 300.0), speck), None)
+               for t in range(20, 25)]
+    frames += [FrameDetections((_ball((210.0, 100.0), 300.0),), None) for _ in range(20)]
+    tracks = track(frames, episode.camera, episode.frame_period_s, config=LEARNED_TRACKING)
+    assert tracks.n_tracks == 1
+    assert tracks.visible[:, 0].all() and np.allclose(tracks.xy_px[25:, 0], (210.0, 100.0))
+    classic = track(frames, episode.camera, episode.frame_period_s)
+    assert classic.n_tracks == 2 and not classic.visible[25:, 0].any()
+
+
 def test_a_wrong_cut_of_a_tracked_pile_starts_no_new_track(episode):
     """On learned pictures two tracked items that come to touch form one blob, which the
     detector may cut into three; the middle piece is part of the tracked pile, not a new
