@@ -374,7 +374,8 @@ class Tracker:
     def _area_fits(self, tr: _Track, d: Detection) -> bool:
         """Whether the detection is at most `max_area_ratio` times the track's known area or,
         for a track never seen whole, the largest piece of a blob it took (a fragment's or a
-        speck's track: items start apart and in view)."""
+        speck's track: items start apart and in view). A track starts on an unclipped view,
+        so it has one or the other."""
         ratio = self.cfg.max_area_ratio
         return ratio <= 0 or d.area_px <= ratio * (tr.area or tr.piece_area)
 

@@ -382,8 +382,6 @@ def test_a_piece_of_a_blob_starts_no_track_that_takes_an_item_over(episode):
     took: an item that comes to rest by it stays with its own track, and the speck's track
     is dropped (never seen whole). Before, such a track had no bound (nor has classic
     tracking): the speck's track, nearer, takes the item, whose life is split over two."""
-    from dataclasses import replace
-
     from observe.records import Blob, FrameDetections
 
     blob = Blob("green", np.zeros((1, 1), np.uint8), np.zeros((1, 1), np.uint8), 0, 0,
