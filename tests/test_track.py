@@ -225,6 +225,15 @@ def _ball(xy, area=200.0, partial=False):
                      partial)
 
 
+def _blob(area_px=600.0):
+    """A green blob of `area_px` (its masks left empty): detections that share it are pieces
+    of it, and one smaller than it is not a whole view."""
+    from observe.records import Blob
+
+    return Blob("green", np.zeros((1, 1), np.uint8), np.zeros((1, 1), np.uint8), 0, 0,
+                np.zeros((1, 1, 2), np.int32), area_px)
+
+
 def _hand(xy):
     from observe.records import Detection
 
@@ -264,13 +273,10 @@ def test_a_big_track_of_a_few_frames_does_not_make_the_items_specks(episode):
 def test_a_track_never_seen_whole_is_not_an_item(episode):
     """On learned pictures a track whose every view is a piece of a larger blob (never the
     whole of what was seen there: a fragment) is dropped; classic tracking keeps it."""
-    from dataclasses import replace
-
-    from observe.records import Blob, FrameDetections
+    from observe.records import FrameDetections
 
     def piece(t):
-        blob = Blob("green", np.zeros((1, 1), np.uint8), np.zeros((1, 1), np.uint8), 0, 0,
-                    np.zeros((1, 1, 2), np.int32), 600.0)
+        blob = _blob()
         return replace(_ball((200.0 + 3.0 * t, 150.0)), blob=blob)
 
     frames = [FrameDetections((_ball((100.0, 100.0)), piece(t)), None) for t in range(30)]
@@ -284,8 +290,6 @@ def test_a_track_seen_only_now_and_then_is_not_an_item(episode):
     """On learned pictures a track seen in one frame of three over its life (a distractor the
     segmenter takes for an item now and then, wandering with whatever it is given) is dropped,
     even though it moves; an item seen in every frame stays. Classic tracking keeps both."""
-    from dataclasses import replace
-
     from observe.records import FrameDetections
 
     frames = [FrameDetections((_ball((100.0, 100.0)),) + (
@@ -382,10 +386,9 @@ def test_a_piece_of_a_blob_starts_no_track_that_takes_an_item_over(episode):
     took: an item that comes to rest by it stays with its own track, and the speck's track
     is dropped (never seen whole). Before, such a track had no bound (nor has classic
     tracking): the speck's track, nearer, takes the item, whose life is split over two."""
-    from observe.records import Blob, FrameDetections
+    from observe.records import FrameDetections
 
-    blob = Blob("green", np.zeros((1, 1), np.uint8), np.zeros((1, 1), np.uint8), 0, 0,
-                np.zeros((1, 1, 2), np.int32), 600.0)
+    blob = _blob()
     speck = replace(_ball((214.0, 100.0), 6.0), blob=blob)
     frames = [FrameDetections((_ball((100.0 + 4.0 * t, 100.0), 300.0),), None)
               for t in range(20)]
@@ -404,15 +407,12 @@ def test_a_wrong_cut_of_a_tracked_pile_starts_no_new_track(episode):
     detector may cut into three; the middle piece is part of the tracked pile, not a new
     object, so no third track starts there (which would then take the whole pile once it
     is seen as one detection). Classic tracking starts one."""
-    from dataclasses import replace
-
-    from observe.records import Blob, FrameDetections
+    from observe.records import FrameDetections
 
     frames = [FrameDetections((_ball((100.0, 100.0)), _ball((124.0, 100.0))), None)
               for _ in range(30)]
     for _ in range(15):
-        blob = Blob("green", np.zeros((1, 1), np.uint8), np.zeros((1, 1), np.uint8), 0, 0,
-                    np.zeros((1, 1, 2), np.int32), 600.0)
+        blob = _blob()
         frames.append(FrameDetections(tuple(replace(_ball((x, 100.0), 150.0), blob=blob)
                                             for x in (100.0, 112.0, 124.0)), None))
     frames += [FrameDetections((_ball((112.0, 100.0), 600.0),), None) for _ in range(15)]
