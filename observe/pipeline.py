@@ -32,6 +32,7 @@ from observe.segment import (
 )
 from observe.track import (
     LEARNED_TRACKING,
+    cut_agent_tails,
     drop_agent_fringe,
     drop_flickering,
     drop_floating_rests,
@@ -153,14 +154,17 @@ def drop_learned_strays(tracks: Tracks, frames: np.ndarray) -> Tracks:
     (`observe.learned.still_decoys`: the segmenter takes some for items, and a static track is
     what noise averaging over the episode shows clearly), less the frames where a track
     rests in mid-air on a distractor it was handed (`observe.track.drop_floating_rests`), less
-    the tracks then seen too seldom (`observe.track.drop_flickering`), with each item's life
-    that the tracker split over two tracks joined (`observe.track.stitch_split_lives`), and less
-    the tracks seen almost only clipped by the agent (`observe.track.drop_agent_fringe`)."""
+    the tracks then seen too seldom (`observe.track.drop_flickering`), less the tails where a
+    track went on with the agent while its item started a new track
+    (`observe.track.cut_agent_tails`), with each item's life that the tracker split over two
+    tracks joined (`observe.track.stitch_split_lives`), and less the tracks seen almost only
+    clipped by the agent (`observe.track.drop_agent_fringe`)."""
     from observe.learned import still_decoys
 
     kept = keep_tracks(tracks, [not d for d in still_decoys(tracks, frames)])
     seen = drop_flickering(drop_floating_rests(kept), LEARNED_TRACKING.min_seen_frac)
-    return drop_agent_fringe(stitch_split_lives(seen, LEARNED_TRACKING))
+    cut = cut_agent_tails(seen, LEARNED_TRACKING)
+    return drop_agent_fringe(stitch_split_lives(cut, LEARNED_TRACKING))
 
 
 def detect_and_track(frames: np.ndarray, camera: CameraModel, frame_period_s: float,

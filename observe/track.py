@@ -545,6 +545,12 @@ def drop_floating_rests(tracks: Tracks) -> Tracks:
             travel = float(np.hypot(*np.ptp(hand[ok], axis=0)))
             if max(away, travel) >= FLOAT_HAND_SIZES * size:
                 visible[frames, k] = False
+    return _seen_only(tracks, visible)
+
+
+def _seen_only(tracks: Tracks, visible: np.ndarray) -> Tracks:
+    """The tracks seen only where `visible` (T, K) is (a subset of where they were seen):
+    positions, angles and bins cleared elsewhere; the same record when nothing is cleared."""
     if (visible == tracks.visible).all():
         return tracks
     xy = np.where(visible[..., None], tracks.xy_px, np.nan)
@@ -593,6 +599,30 @@ def _one_life(tracks: Tracks, a: int, b: int, cfg: TrackConfig) -> bool:
         if np.linalg.norm(xy[j, dst] - xy[i, src]) > cfg.gate(size, 0.0, j - i - 1):
             return False
     return len(passes) > 0
+
+
+def cut_agent_tails(tracks: Tracks, cfg: TrackConfig) -> Tracks:
+    """The tracks less each one's tail that, from the frame another track of its colour starts
+    within the tracker's gate (at rest) of where it was last seen, is seen clear of the agent
+    in under `CLEAR_SEEN_FRAC` of its frames. At a release the item's track can take a piece
+    of the agent's fringe in the item's colour and go on with the agent, while the item, let
+    go, starts a new track; `stitch_split_lives` can then join the item's two tracks."""
+    visible = tracks.visible.copy()
+    clear = tracks.visible & ~tracks.partial
+    xy = tracks.xy_px
+    for a, b in ((a, b) for a in range(tracks.n_tracks) for b in range(tracks.n_tracks)
+                 if a != b and tracks.colour[a] == tracks.colour[b]):
+        start = int(np.argmax(tracks.visible[:, b]))
+        seen = np.flatnonzero(visible[:, a])
+        before, after = seen[seen < start], seen[seen >= start]
+        if (not len(before) or not len(after)
+                or clear[after, a].sum() >= CLEAR_SEEN_FRAC * len(after)):
+            continue
+        size = float(max(tracks.size_px[a], tracks.size_px[b]))
+        last = before[-1]
+        if np.linalg.norm(xy[start, b] - xy[last, a]) <= cfg.gate(size, 0.0, start - last - 1):
+            visible[after, a] = False
+    return _seen_only(tracks, visible)
 
 
 def stitch_split_lives(tracks: Tracks, cfg: TrackConfig) -> Tracks:

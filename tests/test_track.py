@@ -485,6 +485,44 @@ def test_an_item_life_split_over_two_tracks_is_joined(episode):
     assert stitch_split_lives(twins, LEARNED_TRACKING) is twins
 
 
+def test_a_tail_gone_on_with_the_agent_is_cut_and_the_item_life_joined(episode):
+    """At a release the item's track may take a piece of the agent's fringe and go on with
+    the agent (clipped), while the item starts a new track where it was let go. From that
+    start on, the first track's tail, seen clear of the agent in under `CLEAR_SEEN_FRAC` of
+    its frames, is cut, and the item's two tracks are then one life (`stitch_split_lives`).
+    A tail seen clear often enough, or a new track that starts far away, cuts nothing."""
+    from observe.records import FrameDetections
+    from observe.track import CLEAR_SEEN_FRAC, cut_agent_tails, stitch_split_lives
+
+    frames = [FrameDetections((_ball((100.0 + 2.0 * t, 150.0)),), None) for t in range(60)]
+    item = track(frames, episode.camera, episode.frame_period_s, config=LEARNED_TRACKING)
+    assert item.n_tracks == 1 and item.visible.all()
+
+    def released(shift_px=0.0, clear_frames=0):
+        """Track 0: the item to frame 29, then 20 px above it, clipped but for `clear_frames`
+        (the agent's fringe); track 1: the item from frame 30 on, `shift_px` away."""
+        xy = np.repeat(item.xy_px, 2, axis=1)
+        xy[30:, 0, 1] -= 20.0
+        xy[:30, 1] = np.nan
+        xy[30:, 1, 0] += shift_px
+        partial = np.zeros((60, 2), bool)
+        partial[30 + clear_frames:, 0] = True
+        visible = np.isfinite(xy[..., 0])
+        return replace(item, track_ids=(0, 1), colour=item.colour * 2, shape=item.shape * 2,
+                       size_px=np.repeat(item.size_px, 2), xy_px=xy,
+                       angle_rad=np.full((60, 2), np.nan), visible=visible, partial=partial,
+                       in_bin=np.full((60, 2), -1))
+
+    cut = cut_agent_tails(released(), LEARNED_TRACKING)
+    assert cut.visible[:30, 0].all() and not cut.visible[30:, 0].any()
+    joined = stitch_split_lives(cut, LEARNED_TRACKING)
+    assert joined.n_tracks == 1 and joined.visible.all()
+    np.testing.assert_array_equal(joined.xy_px[:, 0], item.xy_px[:, 0])
+    assert stitch_split_lives(released(), LEARNED_TRACKING).n_tracks == 2  # seen together
+    for kept in (released(clear_frames=int(CLEAR_SEEN_FRAC * 30) + 1), released(shift_px=40.0)):
+        assert cut_agent_tails(kept, LEARNED_TRACKING) is kept
+
+
 def test_a_track_seen_almost_only_clipped_by_the_agent_is_dropped(episode):
     """A track seen clear of the agent in under `CLEAR_SEEN_FRAC` of its frames is the agent's
     fringe and is dropped; an item the agent holds for half its frames stays."""
