@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 from collections.abc import Collection, Iterable, Sequence
 from dataclasses import dataclass, field, replace
-from itertools import combinations
+from itertools import combinations, permutations
 from typing import ClassVar
 
 import cv2
@@ -610,8 +610,9 @@ def cut_agent_tails(tracks: Tracks, cfg: TrackConfig) -> Tracks:
     visible = tracks.visible.copy()
     clear = tracks.visible & ~tracks.partial
     xy = tracks.xy_px
-    for a, b in ((a, b) for a in range(tracks.n_tracks) for b in range(tracks.n_tracks)
-                 if a != b and tracks.colour[a] == tracks.colour[b]):
+    for a, b in permutations(range(tracks.n_tracks), 2):
+        if tracks.colour[a] != tracks.colour[b]:
+            continue
         start = int(np.argmax(tracks.visible[:, b]))
         seen = np.flatnonzero(visible[:, a])
         before, after = seen[seen < start], seen[seen >= start]

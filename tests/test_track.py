@@ -234,6 +234,19 @@ def _blob(area_px=600.0):
                 np.zeros((1, 1, 2), np.int32), area_px)
 
 
+def _copies(tracks, xy, partial=None, colours=None):
+    """A record of copies of a one-track record's item at positions `xy` (T, K, 2), seen
+    where finite, clipped where `partial` (none by default), in `colours` (default its own)."""
+    k_n = xy.shape[1]
+    visible = np.isfinite(xy[..., 0])
+    return replace(tracks, track_ids=tuple(range(k_n)),
+                   colour=colours or tracks.colour * k_n, shape=tracks.shape * k_n,
+                   size_px=np.repeat(tracks.size_px, k_n), xy_px=xy,
+                   angle_rad=np.full(visible.shape, np.nan), visible=visible,
+                   partial=np.zeros_like(visible) if partial is None else partial,
+                   in_bin=np.full(visible.shape, -1))
+
+
 def _hand(xy):
     from observe.records import Detection
 
@@ -457,16 +470,10 @@ def test_an_item_life_split_over_two_tracks_is_joined(episode):
 
     def split(tracks, parts, colours=None, shift_px=0.0):
         """One track's frames cut into parts (frame ranges), each part a track of its own."""
-        k_n = len(parts)
-        xy = np.full((tracks.n_frames, k_n, 2), np.nan)
+        xy = np.full((tracks.n_frames, len(parts), 2), np.nan)
         for k, part in enumerate(parts):
             xy[part, k] = tracks.xy_px[part, 0] + (shift_px if k else 0.0)
-        visible = np.isfinite(xy[..., 0])
-        return replace(tracks, track_ids=tuple(range(k_n)),
-                       colour=colours or tracks.colour * k_n, shape=tracks.shape * k_n,
-                       size_px=np.repeat(tracks.size_px, k_n), xy_px=xy,
-                       angle_rad=np.full(visible.shape, np.nan), visible=visible,
-                       partial=np.zeros_like(visible), in_bin=np.full(visible.shape, -1))
+        return _copies(tracks, xy, colours=colours)
 
     whole = one_ball(lambda t: (100.0 + 2.0 * t, 150.0))
     assert whole.n_tracks == 1 and whole.visible.all()
@@ -507,11 +514,7 @@ def test_a_tail_gone_on_with_the_agent_is_cut_and_the_item_life_joined(episode):
         xy[30:, 1, 0] += shift_px
         partial = np.zeros((60, 2), bool)
         partial[30 + clear_frames:, 0] = True
-        visible = np.isfinite(xy[..., 0])
-        return replace(item, track_ids=(0, 1), colour=item.colour * 2, shape=item.shape * 2,
-                       size_px=np.repeat(item.size_px, 2), xy_px=xy,
-                       angle_rad=np.full((60, 2), np.nan), visible=visible, partial=partial,
-                       in_bin=np.full((60, 2), -1))
+        return _copies(item, xy, partial)
 
     cut = cut_agent_tails(released(), LEARNED_TRACKING)
     assert cut.visible[:30, 0].all() and not cut.visible[30:, 0].any()
