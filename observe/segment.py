@@ -19,9 +19,10 @@ kinematics alone, and labels every frame with the same `label_of`:
   at the release a two-regime fit finds (held by the hand, then in free flight), taken
   `release_lead_frames` earlier (the fit reads the smoothed hand, which rounds off a
   throw's peak speed, and so dates the release late). On every
-  track a carry that set its item down (still where the hand left it) ends mid-way through
-  the hand's still stretch before it lifts away (it lowers, settles, lets go, pauses and
-  lifts: under the hand the offset test cannot see the release); from there the item falls
+  track a carry that set its item down (still where the hand left it) ends
+  `set_down_release_frac` of the way through the hand's still stretch before it lifts away
+  (it lowers slowly, lets go on arrival, pauses and lifts: under the hand the offset test
+  cannot see the release); from there the item falls
   for the free-fall time of its drop (`fall_frames`), moves on the floor for
   `landing_frames` (a ball rolls, a block slides) and rests while the hand leaves.
 - pushed: the object touches the pusher's known body outline.
@@ -110,6 +111,7 @@ class SegmentConfig:
     bin_settled_frames: int = 15
     landing_frames: int = 2
     flight_frames: int = 30
+    set_down_release_frac: float = 0.4
 
     FIELDS: ClassVar[Rules] = {
         "gravity_mps2": Rule(0.0, 50.0, "m/s^2", open_lo=True),
@@ -156,6 +158,8 @@ class SegmentConfig:
                                "after its fall before it rests"),
         "flight_frames": Rule(0, 10_000, doc="frames after a release searched for the impact "
                               "that ends the item's flight"),
+        "set_down_release_frac": Rule(0.0, 1.0, doc="where in the hand's still stretch an item "
+                                      "set down is let go (0 its start, 1 the lift)"),
         "grasp_rest_radius_m": Rule(0.0, 1.0, "m", doc="a noisy item this close to where it "
                                     "is grasped rests until the grasp; an item set down "
                                     "stays this close to where it was let go"),
@@ -438,22 +442,25 @@ def grasp_frame(hand_y_m: np.ndarray, start: int, window_frames: int) -> int:
 
 
 def set_down(start: int, end: int, xy_m: np.ndarray, hand_y_m: np.ndarray, window_frames: int,
-             after_frames: int, radius_m: float) -> tuple[int, int, int] | None:
+             after_frames: int, radius_m: float, release_frac: float
+             ) -> tuple[int, int, int] | None:
     """(hold start, release, lift) of a carry [start, end) that set its item down, or None:
-    the hand lowers the item, comes to rest, lets go, pauses and lifts away, so it is let go
-    mid-way through the hand's still stretch (`hold_fit` of the hand's measured (T,) height,
-    NaN where unseen, from twice `window_frames` before `end` to `window_frames` after), as
-    it closes mid-way through the stretch at a grasp; a set-down item stays there (its (T, 2)
-    position `after_frames` past the hand's lift and the carry's end is within `radius_m` of
-    where it was let go), a dropped one falls away. The offset test ends such a carry
-    anywhere between the item's arrival and the hand's lift (the hand covering the item moves
-    its measured position as it settles and leaves, or holds it still), so the fit reaches
-    back a whole stretch further than ahead, to the descent."""
+    the hand lowers the item slowly, lets go on arrival, pauses and lifts away, so it is let
+    go `release_frac` of the way through the hand's still stretch (`hold_fit` of the hand's
+    measured (T,) height, NaN where unseen, from twice `window_frames` before `end` to
+    `window_frames` after), whose start the slow last approach blurs (on `hard` clear-left
+    scenes the truth's releases lie at a median 0.40 of the fitted stretch, quartiles 0.36
+    and 0.45); a set-down item stays there (its (T, 2) position `after_frames` past the
+    hand's lift and the carry's end is within `radius_m` of where it was let go), a dropped
+    one falls away. The offset test ends such a carry anywhere between the item's arrival
+    and the hand's lift (the hand covering the item moves its measured position as it
+    settles and leaves, or holds it still), so the fit reaches back a whole stretch further
+    than ahead, to the descent."""
     lo = max(end - 2 * window_frames, start + 1)
     fit = hold_fit(hand_y_m[lo : end + window_frames])
     if fit is None:
         return None
-    release, lift = lo + (fit[0] + fit[1]) // 2, lo + fit[1]
+    release, lift = lo + fit[0] + int(release_frac * (fit[1] - fit[0])), lo + fit[1]
     after = min(max(lift, end) + after_frames, len(xy_m) - 1)
     if np.linalg.norm(xy_m[after] - xy_m[release]) >= radius_m:
         return None
@@ -532,7 +539,7 @@ def _carried(p: np.ndarray, fl: Fluents, cfg: SegmentConfig, hand: np.ndarray,
                 if b < t_n:
                     put = set_down(start, b, p[:, k], fl.agent_xy_m[:, 1],
                                    cfg.grasp_window_frames, cfg.set_down_frames,
-                                   cfg.grasp_rest_radius_m)
+                                   cfg.grasp_rest_radius_m, cfg.set_down_release_frac)
                     if put is not None:
                         b = put[1]
                         put_down.append((k, b, fall_frames(

@@ -234,36 +234,57 @@ def _set_down_fluents(seed: int, sigma_m: float = 0.0015):
                    np.zeros((t_n, 2)), ())
 
 
-def test_a_noisy_item_set_down_is_let_go_mid_way_through_the_hands_pause():
-    """The hand lowers the item onto the floor (frame 80), holds still, lets go and lifts
-    away (frame 95): on a noisy track the offset test holds the carry until the hand moves
-    off, and the item's arrival on the floor is not the release either; the carry ends
-    mid-way through the hand's still stretch (87), as a grasp begins mid-way through one,
-    and the item rests from there on while the hand leaves."""
+def test_a_noisy_item_set_down_is_let_go_part_way_through_the_hands_pause():
+    """The hand lowers the item onto the floor (frame 80), holds still and lifts away (frame
+    95): on a noisy track the offset test holds the carry until the hand moves off, and the
+    item's arrival on the floor is not the release either; the carry ends
+    `set_down_release_frac` (0.4) of the way through the hand's still stretch (86), and the
+    item rests from there on while the hand leaves."""
     from observe.fluents import finite_runs
-    from observe.segment import set_down
+    from observe.segment import SegmentConfig, set_down
 
+    frac = SegmentConfig().set_down_release_frac
     for seed in range(3):
         fl = _set_down_fluents(seed)
         runs = finite_runs(kinematic_facts(fl).carried[:, 0])
-        assert len(runs) == 1 and abs(runs[0][1] - 87) <= 1
+        assert len(runs) == 1 and abs(runs[0][1] - 86) <= 1
         labels = segment_fluents(fl).labels[:, 0]
         assert (labels[95:] == Behaviour.resting).all()
     fl = _set_down_fluents(0)
     hand_y = fl.agent_xy_m[:, 1]
-    start, release, lift = set_down(30, 92, fl.raw_xy_m[:, 0], hand_y, 20, 5, 0.02)
-    assert abs(start - 80) <= 2 and abs(release - 87) <= 2 and 95 <= lift <= 99  # eases in
+    start, release, lift = set_down(30, 92, fl.raw_xy_m[:, 0], hand_y, 20, 5, 0.02, frac)
+    assert abs(start - 80) <= 2 and abs(release - 86) <= 2 and 95 <= lift <= 99  # eases in
     # an item that falls away once the hand stops was dropped, not set down
     dropped = fl.raw_xy_m[:, 0].copy()
     dropped[90:, 1] -= 0.3
-    assert set_down(30, 92, dropped, hand_y, 20, 5, 0.02) is None
+    assert set_down(30, 92, dropped, hand_y, 20, 5, 0.02, frac) is None
     # a long pause (descent ends at 80, lift at 105) with the carry ended at the lift: the
-    # fit still reaches back to the descent
+    # fit still reaches back to the descent, and lets go 0.4 of the way through (frame 90)
     u = np.arange(140)
     long_y = np.where(u < 80, 1.0 + 0.02 * (80 - u), np.where(u < 105, 1.0, 1.0 + 0.02 * (u - 105)))
-    assert set_down(10, 104, np.zeros((140, 2)), long_y, 20, 5, 0.02) == (80, 92, 105)
+    assert set_down(10, 104, np.zeros((140, 2)), long_y, 20, 5, 0.02, frac) == (80, 90, 105)
+    assert set_down(10, 104, np.zeros((140, 2)), long_y, 20, 5, 0.02, 0.0)[1] == 80
     # a hand not seen enough to fit finds nothing
-    assert set_down(30, 92, fl.raw_xy_m[:, 0], np.full(140, np.nan), 20, 5, 0.02) is None
+    assert set_down(30, 92, fl.raw_xy_m[:, 0], np.full(140, np.nan), 20, 5, 0.02, frac) is None
+
+
+def test_the_demonstrators_set_downs_are_let_go_where_it_lets_go():
+    """clear-left's hand lowers each item it moves slowly onto the floor, lets go on arrival,
+    pauses and lifts: on the items' own positions, each carry that set its item down ends
+    within 2 frames of the truth's release, and within 1 on average (let go mid-way through
+    the hand's still stretch, they end 2-4 frames late)."""
+    offsets = []
+    for seed in range(4):
+        ep = run_demonstration(generate_scene("clear-left", seed, 3), seed)
+        carried = kinematic_facts(fluents_from_tracks(bench.tracks_from_truth(ep))).carried
+        truth = ep.truth.label == Behaviour.carried
+        for k in range(truth.shape[1]):
+            ends = np.flatnonzero(truth[:-1, k] & ~truth[1:, k]) + 1
+            seen = np.flatnonzero(carried[:-1, k] & ~carried[1:, k]) + 1
+            assert len(seen) == len(ends)
+            offsets.extend((seen - ends).tolist())
+    assert len(offsets) >= 5
+    assert max(abs(o) for o in offsets) <= 2 and np.mean(np.abs(offsets)) <= 1.0
 
 
 def test_an_item_set_down_falls_lands_and_rests_through_the_label_cleaning():
