@@ -24,6 +24,7 @@ from observe.metrics import TrackingScores, tracking_scores
 from observe.model import DemonstrationModel, demonstration_model
 from observe.records import PERCEPTION, BinObservation, FrameDetections, Tracks
 from observe.segment import (
+    LEARNED_SEGMENTING,
     Segments,
     changepoint_counts,
     f1_from_counts,
@@ -293,7 +294,7 @@ def _observed(bins: tuple[BinObservation, ...], detections: tuple[FrameDetection
     start = time.perf_counter()
     fluents = fluents_from_tracks(tracks)
     seconds["fluents"], start = _lap(start)
-    segments = segment_fluents(fluents)
+    segments = segment_fluents(fluents, LEARNED_SEGMENTING if chosen == "learned" else None)
     seconds["segment"], start = _lap(start)
     model = demonstration_model(segments)
     seconds["model"], _ = _lap(start)

@@ -112,6 +112,7 @@ class SegmentConfig:
     landing_frames: int = 2
     flight_frames: int = 30
     set_down_release_frac: float = 0.4
+    min_noise_m: float = 0.0
 
     FIELDS: ClassVar[Rules] = {
         "gravity_mps2": Rule(0.0, 50.0, "m/s^2", open_lo=True),
@@ -160,6 +161,8 @@ class SegmentConfig:
                               "that ends the item's flight"),
         "set_down_release_frac": Rule(0.0, 1.0, doc="where in the hand's still stretch an item "
                                       "set down is let go (0 its start, 1 the lift)"),
+        "min_noise_m": Rule(0.0, 1.0, "m", doc="the position noise every track is read with "
+                            "at least (above `noisy_position_m`: every track is noisy)"),
         "grasp_rest_radius_m": Rule(0.0, 1.0, "m", doc="a noisy item this close to where it "
                                     "is grasped rests until the grasp; an item set down "
                                     "stays this close to where it was let go"),
@@ -168,6 +171,14 @@ class SegmentConfig:
     def validate(self) -> SegmentConfig:
         check_fields(self)
         return self
+
+
+# The learned segmenter's tracks: its outlines move with its reading while an item moves (2.7
+# mm of second-difference noise on clean frames) but repeat exactly while it rests, so on clean
+# frames their median noise reads 0 and pixel jitter would read as motion. They are read as
+# noisy at the least noise they show on `hard` frames (0.76 mm over 326 tracks), which leaves
+# those as they were.
+LEARNED_SEGMENTING = SegmentConfig(min_noise_m=0.00075)
 
 
 @dataclass(frozen=True)
@@ -664,13 +675,13 @@ def rest_runs(p: np.ndarray, radius_m: float, min_frames: int) -> list[tuple[int
 
 def _denoise_tracks(p: np.ndarray, angle: np.ndarray, fl: Fluents, cfg: SegmentConfig
                     ) -> tuple[np.ndarray, np.ndarray, float, dict[int, list[tuple[int, int]]]]:
-    """Positions and angles of the tracks whose measurements are noisy (above
-    `noisy_position_m`), smoothed over windows fit to their noise (`smoothing_window`;
-    angles median-filtered first: a misread marker is an outlier, not noise), both held at
-    their mean over the track's rest runs; the largest position noise (m) among them (0 when
-    none); and their rest runs (`rest_runs`) by track."""
+    """Positions and angles of the tracks whose measurements are noisy (their noise, at least
+    `min_noise_m`, above `noisy_position_m`), smoothed over windows fit to their noise
+    (`smoothing_window`; angles median-filtered first: a misread marker is an outlier, not
+    noise), both held at their mean over the track's rest runs; the largest position noise
+    (m) among them (0 when none); and their rest runs (`rest_runs`) by track."""
     dt = fl.frame_period_s
-    pos_noise = measurement_noise(fl.raw_xy_m)
+    pos_noise = np.maximum(measurement_noise(fl.raw_xy_m), cfg.min_noise_m)
     ang_noise = measurement_noise(fl.raw_angle_rad)
     p, angle = p.copy(), angle.copy()
     worst = 0.0

@@ -9,6 +9,7 @@ import pytest
 
 from observe.fluents import fluents_from_tracks
 from observe.segment import (
+    SegmentConfig,
     change_points,
     changepoint_f1,
     frame_accuracy,
@@ -241,7 +242,7 @@ def test_a_noisy_item_set_down_is_let_go_part_way_through_the_hands_pause():
     `set_down_release_frac` (0.4) of the way through the hand's still stretch (86), and the
     item rests from there on while the hand leaves."""
     from observe.fluents import finite_runs
-    from observe.segment import SegmentConfig, set_down
+    from observe.segment import set_down
 
     frac = SegmentConfig().set_down_release_frac
     for seed in range(3):
@@ -266,6 +267,26 @@ def test_a_noisy_item_set_down_is_let_go_part_way_through_the_hands_pause():
     assert set_down(10, 104, np.zeros((140, 2)), long_y, 20, 5, 0.02, 0.0)[1] == 80
     # a hand not seen enough to fit finds nothing
     assert set_down(30, 92, fl.raw_xy_m[:, 0], np.full(140, np.nan), 20, 5, 0.02, frac) is None
+
+
+def test_learned_tracks_of_clean_pictures_are_read_as_noisy():
+    """On clean pictures the learned segmenter's outlines repeat exactly while an item rests
+    and move with its reading while it moves: its tracks' median noise reads 0, and read as
+    noise-free their jitter makes twice the truth's change points. The learned path reads
+    them as noisy (`LEARNED_SEGMENTING`)."""
+    from dataclasses import replace
+
+    from observe.pipeline import observe_frames, segmentation_scores
+    from observe.segment import LEARNED_SEGMENTING, measurement_noise
+
+    ep = run_demonstration(generate_scene("clean", 2, 3), 2)
+    obs = observe_frames(ep.frames, ep.camera, ep.frame_period_s, "learned")
+    assert (measurement_noise(obs.fluents.raw_xy_m) < SegmentConfig().noisy_position_m).any()
+    assert LEARNED_SEGMENTING.min_noise_m > SegmentConfig().noisy_position_m
+    seen = segmentation_scores(obs, ep.truth.xy_m, ep.truth.label)
+    assert seen.changepoint_f1 >= 0.85 and seen.frame_accuracy >= 0.98
+    as_clean = replace(obs, segments=segment_fluents(obs.fluents))
+    assert segmentation_scores(as_clean, ep.truth.xy_m, ep.truth.label).changepoint_f1 < 0.6
 
 
 def test_the_demonstrators_set_downs_are_let_go_where_it_lets_go():
