@@ -45,7 +45,10 @@ from world.camera import CameraModel
 from world.errors import ImitateError
 
 STAGES = ("detect", "track", "fluents", "segment", "model")
-AUTO_LEARNED_SIGMA = 10.0  # `auto` takes the learned segmenter above this much pixel noise
+# `auto` takes the learned segmenter above this much pixel noise: the classic path's
+# change-point F1 falls from its clean 0.847 at sigma 2 to 0.72 at sigma 3 (seeds 500-501,
+# 3620-3622), where the learned path reads 0.87-0.89; on clean frames classic is six times faster.
+AUTO_LEARNED_SIGMA = 2.5
 CHANGEPOINT_TOL_FRAMES = 3
 ALIGN_BAND_FRAMES = 15
 MIN_FRAME_PX = 32  # the smallest camera side a scene allows (world.spec.CameraConfig)

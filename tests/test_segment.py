@@ -289,6 +289,23 @@ def test_learned_tracks_of_clean_pictures_are_read_as_noisy():
     assert segmentation_scores(as_clean, ep.truth.xy_m, ep.truth.label).changepoint_f1 < 0.6
 
 
+def test_auto_takes_the_learned_segmenter_from_light_noise_on():
+    """From camera noise sigma 3 the colour thresholds miss behaviour changes that the
+    learned segmenter finds; `auto` takes the thresholds on clean frames (as good there, and
+    faster) and the learned segmenter from sigma 3."""
+    from observe.pipeline import choose_perception, observe_frames, segmentation_scores
+
+    spec = generate_scene("throw", 2, 3)
+    ep = run_demonstration(spec.with_camera(noise_sigma=3.0), 2)
+    f1 = {p: segmentation_scores(observe_frames(ep.frames, ep.camera, ep.frame_period_s, p),
+                                 ep.truth.xy_m, ep.truth.label).changepoint_f1
+          for p in ("classic", "learned")}
+    assert f1["learned"] >= f1["classic"] + 0.1
+    assert choose_perception(ep.frames[0], "auto") == "learned"
+    clean = run_demonstration(spec, 2).frames[0]
+    assert choose_perception(clean, "auto") == "classic"
+
+
 def test_the_demonstrators_set_downs_are_let_go_where_it_lets_go():
     """clear-left's hand lowers each item it moves slowly onto the floor, lets go on arrival,
     pauses and lifts: on the items' own positions, each carry that set its item down ends
