@@ -47,7 +47,8 @@ from world.errors import ImitateError
 STAGES = ("detect", "track", "fluents", "segment", "model")
 # `auto` takes the learned segmenter above this much pixel noise: the classic path's
 # change-point F1 falls from its clean 0.847 at sigma 2 to 0.72 at sigma 3 (seeds 500-501,
-# 3620-3622), where the learned path reads 0.87-0.89; below, the thresholds are several times faster.
+# 3620-3622), where the learned path reads 0.87-0.89; below, the thresholds are several times
+# faster.
 AUTO_LEARNED_SIGMA = 2.5
 CHANGEPOINT_TOL_FRAMES = 3
 ALIGN_BAND_FRAMES = 15
