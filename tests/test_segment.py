@@ -274,8 +274,6 @@ def test_learned_tracks_of_clean_pictures_are_read_as_noisy():
     and move with its reading while it moves: its tracks' median noise reads 0, and read as
     noise-free their jitter makes twice the truth's change points. The learned path reads
     them as noisy (`LEARNED_SEGMENTING`)."""
-    from dataclasses import replace
-
     from observe.pipeline import observe_frames, segmentation_scores
     from observe.segment import LEARNED_SEGMENTING, measurement_noise
 
@@ -311,16 +309,18 @@ def test_the_demonstrators_set_downs_are_let_go_where_it_lets_go():
     pauses and lifts: on the items' own positions, each carry that set its item down ends
     within 2 frames of the truth's release, and within 1 on average (let go mid-way through
     the hand's still stretch, they end 2-4 frames late)."""
+    from observe.fluents import finite_runs
+
     offsets = []
     for seed in range(4):
         ep = run_demonstration(generate_scene("clear-left", seed, 3), seed)
         carried = kinematic_facts(fluents_from_tracks(bench.tracks_from_truth(ep))).carried
         truth = ep.truth.label == Behaviour.carried
         for k in range(truth.shape[1]):
-            ends = np.flatnonzero(truth[:-1, k] & ~truth[1:, k]) + 1
-            seen = np.flatnonzero(carried[:-1, k] & ~carried[1:, k]) + 1
+            ends = [b for _, b in finite_runs(truth[:, k])]
+            seen = [b for _, b in finite_runs(carried[:, k])]
             assert len(seen) == len(ends)
-            offsets.extend((seen - ends).tolist())
+            offsets.extend(b - e for b, e in zip(seen, ends, strict=True))
     assert len(offsets) >= 5
     assert max(abs(o) for o in offsets) <= 2 and np.mean(np.abs(offsets)) <= 1.0
 
