@@ -98,9 +98,10 @@ def _unreadable(path: Path, exc: Exception) -> ImitateError:
                  "cut short, record it again")
 
 
-def open_stream(path: Path, require_footer: bool = False):
-    """The recording's chunk stream, read through the footer's manifest when the file has one
-    (20-40x faster than a scan; with `require_footer`, a file without one is cut short); every
+def open_stream(path: Path):
+    """The recording's chunk stream, read through the footer's manifest (20-40x faster than a
+    scan). A file without the footer was cut short: one cut at a message boundary, or inside
+    a message's header, would otherwise scan as a complete recording with fewer frames. Every
     unreadable case becomes one `ImitateError` line."""
     if path.is_symlink() and not path.exists():
         raise _fail(path, "it is a symbolic link that leads nowhere (a loop, or its target is "
@@ -112,17 +113,16 @@ def open_stream(path: Path, require_footer: bool = False):
         raise _fail(path, "it is not a file", "give the path of an .rrd file")
     try:
         with warnings.catch_warnings(), captured_stderr():
-            warnings.simplefilter("ignore")  # a footer-less (legacy) file is still readable
+            warnings.simplefilter("ignore")  # Rerun warns of the missing footer; we raise
             reader = RrdReader(path)
             if not reader.recordings():
                 raise _fail(path, "it holds no recording", "record one with `imitate demo`")
             try:
                 return reader.store().stream()
             except (ValueError, RuntimeError):
-                if require_footer:
-                    raise _fail(path, "it ends without Rerun's stream footer: it was cut short",
-                                "record it again") from None
-                return reader.stream()  # a file without a manifest is scanned whole
+                raise _fail(path, "it ends without Rerun's stream footer: it was cut short",
+                            "record it again (a whole file from an older Rerun reads after "
+                            "`rerun rrd migrate FILE`)") from None
     except (RuntimeError, OSError) as exc:
         raise _unreadable(path, exc) from None
 
@@ -140,7 +140,7 @@ def check_readable(path: Path) -> int:
     """Read every chunk of a recording that ends with its stream footer (a damaged one fails
     in the middle, a truncated one at its end); returns the number of chunks, or raises one
     `ImitateError` line."""
-    stream = open_stream(path, require_footer=True)
+    stream = open_stream(path)
     try:
         with captured_stderr():
             n = sum(1 for _ in stream)

@@ -59,6 +59,26 @@ def truncate(source: Path, path: Path, keep: float = 0.5) -> None:
     path.write_bytes(data[: int(len(data) * keep)])
 
 
+def message_starts(data: bytes) -> list[int]:
+    """Where each message of an .rrd stream starts: after the 12-byte file header, each
+    message is a 16-byte header (kind, length: little-endian u64) and its payload. The walk
+    must end on the 32-byte stream footer, or the framing is not the one assumed here."""
+    starts, offset = [], 12
+    while offset + 16 <= len(data) - 32:
+        starts.append(offset)
+        offset += 16 + int.from_bytes(data[offset + 8 : offset + 16], "little")
+    assert data[:4] == b"RRF2" and offset == len(data) - 32, "not Rerun's RRF2 framing"
+    return starts
+
+
+def cut_at_message(source: Path, path: Path, into_header: int = 0) -> None:
+    """`source` cut where its middle message starts, plus `into_header` bytes of that
+    message's header: a scan of it reads as a whole recording with fewer frames."""
+    data = source.read_bytes()
+    starts = message_starts(data)
+    path.write_bytes(data[: starts[len(starts) // 2] + into_header])
+
+
 def cut_footer(source: Path, path: Path) -> None:
     """`source` without its last 32 bytes (the stream footer's tail)."""
     path.write_bytes(source.read_bytes()[:-32])

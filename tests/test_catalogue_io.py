@@ -28,6 +28,7 @@ import pytest
 from bad_recordings import (
     FullDisk,
     RefusingDisk,
+    cut_at_message,
     cut_footer,
     damage_header,
     dangling_symlink,
@@ -389,6 +390,8 @@ CASES = [
     Case("observe-text-file", ("observe", "{input}", *OUT), 2, UNREADABLE, input_text),
     Case("observe-truncated", ("observe", "{input}", *OUT), 2, "cut short",
          input_derived(truncate)),
+    Case("observe-cut-at-a-message", ("observe", "{input}", *OUT), 2, "cut short",
+         input_derived(cut_at_message)),
     Case("observe-damaged-header", ("observe", "{input}", *OUT), 2, UNREADABLE,
          input_derived(damage_header)),
     Case("observe-symlink-loop", ("observe", "{input}", *OUT), 2, "symbolic link",

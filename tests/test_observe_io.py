@@ -3,11 +3,17 @@
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 import pytest
-from bad_recordings import write_without_images
+from bad_recordings import (
+    cut_at_message,
+    cut_footer,
+    truncate,
+    write_without_images,
+)
 
 from imitate.cli import main
 from observe.io import read_recording, recorded_truth
@@ -111,9 +117,13 @@ def test_unreadable_recordings_raise_one_line(make, problem, tmp_path: Path):
     assert problem in message and str(path) in message and "\n" not in message
 
 
-def test_truncated_recording_raises(demo, tmp_path: Path):
+@pytest.mark.parametrize("cut", [truncate, cut_at_message, partial(cut_at_message, into_header=8),
+                                 cut_footer], ids=["half", "at-a-message", "in-a-header", "footer"])
+def test_truncated_recording_raises(cut, demo, tmp_path: Path):
     path, _ = demo
-    cut = tmp_path / "cut.rrd"
-    cut.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
-    with pytest.raises(ImitateError, match="cut short"):
-        read_recording(cut)
+    cut_path = tmp_path / "cut.rrd"
+    cut(path, cut_path)
+    with pytest.raises(ImitateError, match="cut short") as err:
+        read_recording(cut_path)
+    assert "\n" not in str(err.value)
+
