@@ -65,18 +65,14 @@ class TrackConfig:
     """Gates in pixels: `gate_px + gate_size_frac * size + gate_speed_frac * speed`, growing
     by `gate_growth_px` per missed frame (capped at `max_growth_frames`). A detection whose
     shape class differs from the track's costs `shape_penalty_px` more (shape is the least
-    reliable cue: a tilted block in flight can look round for a frame). A track not seen in
-    the previous frame costs `hidden_penalty_px` more, so that a track that saw its item last
-    frame keeps it when a hidden track of its colour is about as near (DeepSORT's matching
-    cascade, as a cost): where an item's shape reads wrong every other frame (a pile in a
-    pit), the shape penalty would hand it to the hidden track then, and the two would take
-    it in turns. With `max_area_ratio` a detection many times larger than a track's known
-    area (for a track never seen whole, than the largest piece of a blob it took) is not its
-    object: the track of a speck or a small distractor does not take over an item that passes
-    it or comes to rest beside it (smaller detections stay allowed: items show in part,
-    hidden or half-seen). `hidden_penalty_px`, `max_area_ratio`, `coast_frames`,
-    `fragment_size_frac` and `min_seen_frac` are for pictures where items hide and fragments
-    and flickering distractors appear (`LEARNED_TRACKING`)."""
+    reliable cue: a tilted block in flight can look round for a frame). With `max_area_ratio`
+    a detection many times larger than a track's known area (for a track never seen whole,
+    than the largest piece of a blob it took) is not its object: the track of a speck or a
+    small distractor does not take over an item that passes it or comes to rest beside it
+    (smaller detections stay allowed: items show in part, hidden or half-seen).
+    `max_area_ratio`, `coast_frames`, `fragment_size_frac` and `min_seen_frac` are for
+    pictures where items hide and fragments and flickering distractors appear
+    (`LEARNED_TRACKING`)."""
 
     gate_px: float = 6.0
     gate_size_frac: float = 0.6
@@ -84,7 +80,6 @@ class TrackConfig:
     gate_growth_px: float = 3.0
     max_growth_frames: int = 10
     shape_penalty_px: float = 8.0
-    hidden_penalty_px: float = 0.0
     max_area_ratio: float = 0.0
     coast_frames: int = 0
     fragment_size_frac: float = 0.0
@@ -97,8 +92,6 @@ class TrackConfig:
         "gate_growth_px": Rule(0.0, 1000.0, "px"),
         "max_growth_frames": Rule(0, 10_000),
         "shape_penalty_px": Rule(0.0, 1000.0, "px"),
-        "hidden_penalty_px": Rule(0.0, 1000.0, "px", doc="added to the cost of a track not "
-                                  "seen in the previous frame (0: none)"),
         "max_area_ratio": Rule(0.0, 1000.0, doc="a detection more than this many times a "
                                "track's known area is not its object (0: any area)"),
         "coast_frames": Rule(0, 10_000, doc="frames an item hidden in the hand is reported "
@@ -336,15 +329,14 @@ class Tracker:
             for tr in tracks:
                 px, py = self._predict(tr, agent)
                 gate = self._gate(tr)
-                hidden = self.cfg.hidden_penalty_px if self.frame - tr.last_frame > 1 else 0.0
                 row = []
                 for d in objs:
                     dist = math.hypot(d.xy_px[0] - px, d.xy_px[1] - py)
                     if dist >= gate or d.colour != tr.colour or not self._area_fits(tr, d):
                         row.append(INVALID)
                     else:
-                        row.append(dist + hidden + (penalty if not d.partial
-                                                    and d.shape != tr.shape else 0.0))
+                        row.append(dist + (penalty if not d.partial and d.shape != tr.shape
+                                           else 0.0))
                 cost.append(row)
             c = np.array(cost)
             for i, j in zip(*linear_sum_assignment(c), strict=True):
@@ -489,8 +481,8 @@ class Tracker:
 
 
 # The learned segmenter's pictures: items vanish in the hand and specks become tracks.
-LEARNED_TRACKING = TrackConfig(hidden_penalty_px=20.0, max_area_ratio=4.0, coast_frames=90,
-                               fragment_size_frac=0.45, min_seen_frac=0.5)
+LEARNED_TRACKING = TrackConfig(max_area_ratio=4.0, coast_frames=90, fragment_size_frac=0.45,
+                               min_seen_frac=0.5)
 
 
 def _fragment_of(d: Detection, claimed: list[tuple[int, Detection]], tracks: list[_Track]

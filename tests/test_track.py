@@ -545,28 +545,3 @@ def test_a_track_seen_almost_only_clipped_by_the_agent_is_dropped(episode):
         partial = tracks.partial.copy()
         partial[list(clipped), 1] = True
         assert drop_agent_fringe(replace(tracks, partial=partial)).colour == kept
-
-
-def test_a_hidden_track_does_not_take_an_item_its_own_track_saw_last_frame(episode):
-    """On learned pictures a track seen in the previous frame keeps its item against a
-    hidden track of its colour: a ball rests by where a block was last seen, and its blob
-    reads as a block every other frame (a pile in a pit, a marker, noise). Without
-    `hidden_penalty_px` the shape penalty hands the ball to the block's hidden track in
-    those frames, and the two tracks take it in turns."""
-    from observe.records import FrameDetections
-
-    def block(xy):
-        return replace(_ball(xy, 250.0), shape="block")
-
-    frames = [FrameDetections((_ball((200.0, 100.0), 250.0), block((206.0, 100.0))), None)
-              for _ in range(10)]
-    frames += [FrameDetections(((block if t % 2 else _ball)((200.0, 100.0)),), None)
-               for t in range(50)]
-    tracks = track(frames, episode.camera, episode.frame_period_s, config=LEARNED_TRACKING)
-    ball = int(np.argmin(np.abs(tracks.xy_px[0, :, 0] - 200.0)))
-    assert tracks.visible[:, ball].all() and np.allclose(tracks.xy_px[:, ball], (200.0, 100.0))
-    assert tracks.visible[10:].sum() == 50  # the block's track is not seen again
-    turns = track(frames, episode.camera, episode.frame_period_s,
-                  config=replace(LEARNED_TRACKING, hidden_penalty_px=0.0))
-    assert turns.n_tracks == 2 and turns.visible[10:].all(axis=1).sum() == 0
-    assert turns.visible[10:].sum(axis=0).min() >= 20
