@@ -339,6 +339,29 @@ def test_a_track_resting_in_mid_air_away_from_the_hand_is_not_seen_there(episode
     assert drop_floating_rests(replace(floating, bins=())).visible.all()
 
 
+def test_a_distractor_read_in_pieces_or_low_in_mid_air_is_not_seen_there(episode):
+    """A distractor the segmenter reads in pieces puts its track's centre up to 4 px either
+    side of one spot, and one may hang just over two of the track's sizes above the floor
+    line: those rests are left unseen too (before, only a track still within 2 px and three
+    sizes up was). A ball at rest on the floor, jittering alike, stays seen."""
+    from observe.records import BinObservation, FrameDetections
+    from observe.track import drop_floating_rests
+
+    bins = (BinObservation("green", 56.0, 89.0, 167.5, 245.0, 0.56, 0.9, 0.82, 0.04),)
+    size = _ball((0.0, 0.0)).size_px
+
+    def tracks_of(ball_y, jitter_px):
+        frames = [FrameDetections((_ball((200.0 + jitter_px * math.sin(t), ball_y)),),
+                                  _hand((100.0 + 4.0 * t, 60.0))) for t in range(60)]
+        return track(frames, episode.camera, episode.frame_period_s, bins, LEARNED_TRACKING)
+
+    for ball_y, jitter_px in ((80.0, 4.0), (167.5 - 2.2 * size, 0.0)):
+        floating = tracks_of(ball_y, jitter_px)
+        assert floating.visible.all()
+        assert not drop_floating_rests(floating).visible.any(), (ball_y, jitter_px)
+    assert drop_floating_rests(tracks_of(159.0, 4.0)).visible.all()
+
+
 def test_an_item_hidden_in_the_hand_is_reported_moving_with_it(episode):
     """On learned pictures an item carried out of sight has its track follow the hand
     (clipped) instead of leaving a gap, and pick up its detections again when it shows."""
