@@ -126,4 +126,3 @@ def test_truncated_recording_raises(cut, demo, tmp_path: Path):
     with pytest.raises(ImitateError, match="cut short") as err:
         read_recording(cut_path)
     assert "\n" not in str(err.value)
-

@@ -247,6 +247,13 @@ def _copies(tracks, xy, partial=None, colours=None):
                    in_bin=np.full(visible.shape, -1))
 
 
+def _floor_bins():
+    """One green bin, whose floor line lies at v = 167.5 px."""
+    from observe.records import BinObservation
+
+    return (BinObservation("green", 56.0, 89.0, 167.5, 245.0, 0.56, 0.9, 0.82, 0.04),)
+
+
 def _hand(xy):
     from observe.records import Detection
 
@@ -318,14 +325,13 @@ def test_a_track_resting_in_mid_air_away_from_the_hand_is_not_seen_there(episode
     """A track still for a second high above the floor line while the hand travels elsewhere
     sits on a distractor (no item rests unsupported): those frames are left unseen. Resting on
     the floor, or held still by a still hand, it stays seen; without bins nothing changes."""
-    from observe.records import BinObservation, FrameDetections
+    from observe.records import FrameDetections
     from observe.track import drop_floating_rests
-
-    bins = (BinObservation("green", 56.0, 89.0, 167.5, 245.0, 0.56, 0.9, 0.82, 0.04),)
 
     def tracks_of(ball_y, hand):
         frames = [FrameDetections((_ball((200.0, ball_y)),), _hand(hand(t))) for t in range(60)]
-        return track(frames, episode.camera, episode.frame_period_s, bins, LEARNED_TRACKING)
+        return track(frames, episode.camera, episode.frame_period_s, _floor_bins(),
+                     LEARNED_TRACKING)
 
     def moving(t):
         return (100.0 + 4.0 * t, 60.0)
@@ -344,16 +350,16 @@ def test_a_distractor_read_in_pieces_or_low_in_mid_air_is_not_seen_there(episode
     side of one spot, and one may hang just over two of the track's sizes above the floor
     line: those rests are left unseen too (before, only a track still within 2 px and three
     sizes up was). A ball at rest on the floor, jittering alike, stays seen."""
-    from observe.records import BinObservation, FrameDetections
+    from observe.records import FrameDetections
     from observe.track import drop_floating_rests
 
-    bins = (BinObservation("green", 56.0, 89.0, 167.5, 245.0, 0.56, 0.9, 0.82, 0.04),)
     size = _ball((0.0, 0.0)).size_px
 
     def tracks_of(ball_y, jitter_px):
         frames = [FrameDetections((_ball((200.0 + jitter_px * math.sin(t), ball_y)),),
                                   _hand((100.0 + 4.0 * t, 60.0))) for t in range(60)]
-        return track(frames, episode.camera, episode.frame_period_s, bins, LEARNED_TRACKING)
+        return track(frames, episode.camera, episode.frame_period_s, _floor_bins(),
+                     LEARNED_TRACKING)
 
     for ball_y, jitter_px in ((80.0, 4.0), (167.5 - 2.2 * size, 0.0)):
         floating = tracks_of(ball_y, jitter_px)
